@@ -164,7 +164,9 @@ def _policy_matrix(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
     n_states, n_actions = mdp.n_states, mdp.n_actions
     if policy.shape == (n_states,):
         if not np.issubdtype(policy.dtype, np.integer):
-            raise ValueError(f"a deterministic policy must hold integer actions, got {policy.dtype}")
+            raise ValueError(
+                f"a deterministic policy must hold integer actions, got {policy.dtype}"
+            )
         if (policy < 0).any() or (policy >= n_actions).any():
             raise ValueError(f"policy holds actions outside [0, {n_actions - 1}]")
         return np.eye(n_actions)[policy]

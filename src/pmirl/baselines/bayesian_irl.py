@@ -20,6 +20,11 @@ is still greedy, its values are the proposal's ``Q*`` and nothing else is needed
 policy iteration warm-started from it (typically one or two more evaluations). Here a policy
 evaluation is a product with the cached inverse of ``I - gamma P_pi``, so a step in which the
 policy stays optimal costs two small matrix-vector products.
+
+Speed: on a 10 x 10 gridworld (100 states, 4 actions) a chain runs at roughly 0.05-0.1 s per
+1000 steps with single-threaded BLAS. The matrices are tiny, so multi-threaded OpenBLAS only
+adds contention: on a loaded machine it made chains 4-8 times slower. Run experiments with
+``OPENBLAS_NUM_THREADS=1`` (or ``OMP_NUM_THREADS=1``) set before numpy is imported.
 """
 
 from __future__ import annotations
@@ -188,7 +193,10 @@ class _WarmSolver:
             return self.inverse(new_policy)
         self.n_evaluations += 1
         # M_new = M + E_K D with D = rows K of (gamma P_old - gamma P_new).
-        d = self.discounted[changed, old_policy[changed]] - self.discounted[changed, new_policy[changed]]
+        d = (
+            self.discounted[changed, old_policy[changed]]
+            - self.discounted[changed, new_policy[changed]]
+        )
         columns = matrix[:, changed]  # M^-1 E_K, [S, k]
         d_inv = d @ matrix  # D M^-1, [k, S]
         core = np.eye(len(changed)) + d_inv[:, changed]  # I + D M^-1 E_K
@@ -355,12 +363,14 @@ class BayesianIRL:
 
     ``__init__`` only stores settings (see :func:`policy_walk` for their meaning); :meth:`fit`
     learns ``reward_mean_`` (posterior mean, the paper's estimate), ``reward_map_``,
-    ``acceptance_rate_``, ``samples_``, ``result_`` and ``optimal_policy_`` (greedy optimal policy
-    of ``reward_mean_``, ties to the lowest action).
+    ``acceptance_rate_``, ``samples_``, ``result_`` (the full :class:`PolicyWalkResult`),
+    ``mdp_`` (the dynamics with ``reward_mean_`` as reward) and ``optimal_policy_`` (greedy
+    optimal policy of ``reward_mean_``, ties to the lowest action).
 
-    Example:
-        >>> birl = BayesianIRL(n_steps=3000, burn_in=1000, alpha=5.0).fit(mdp, states, actions)
-        >>> policy_agreement(q_true, birl.q_values_())  # doctest: +SKIP
+    Example::
+
+        birl = BayesianIRL(n_steps=3000, burn_in=1000, alpha=5.0).fit(mdp, states, actions)
+        policy_agreement(q_true, birl.q_values_())
     """
 
     def __init__(
@@ -420,7 +430,7 @@ class BayesianIRL:
         self.reward_map_ = result.reward_map
         self.acceptance_rate_ = result.acceptance_rate
         self.mdp_ = mdp.with_reward(result.reward_mean)
-        _, self._q_mean, self.optimal_policy_ = policy_iteration(self.mdp_)
+        self._q_mean = policy_iteration(self.mdp_)[1]
         self.optimal_policy_ = greedy_policy(self._q_mean)
         return self
 

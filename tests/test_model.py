@@ -1,0 +1,111 @@
+import numpy as np
+import pytest
+from _loops import loop_q
+
+from pmirl.features import Features
+from pmirl.model import ModularModel
+from pmirl.modules import Module
+
+
+def random_features(seed, n=12, a=5, per_module=(3, 2, 4)):
+    rng = np.random.default_rng(seed)
+    module_of = np.repeat(np.arange(len(per_module)), per_module)
+    k = module_of.size
+    distance = rng.uniform(0.0, 6.0, (n, a, k))
+    present = rng.random((n, k)) > 0.3
+    return Features(distance, present, module_of, ("target", "obstacle", "path"))
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("objects", [("nearest",) * 3, ("sum",) * 3, ("nearest", "sum", "nearest")])
+def test_q_matches_loop(seed, objects):
+    f = random_features(seed)
+    rng = np.random.default_rng(100 + seed)
+    modules = tuple(
+        Module(name, radius_bounds=(0.0, 2.0), objects=o)
+        for name, o in zip(f.module_names, objects, strict=True)
+    )
+    model = ModularModel(modules)
+    rewards = rng.uniform(-1, 1, 3)
+    discounts = rng.uniform(0, 1, 3)
+    radii = rng.uniform(0, 2, 3)
+    theta = model.pack(rewards, discounts, radii)
+    expected = loop_q(rewards, discounts, radii, f.distance, f.present, f.module_of, objects)
+    np.testing.assert_allclose(model.q_values(theta, f), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_single_object_closed_form():
+    # one object, distances 0..4 after the actions: Q = r * gamma ** max(0, d - radius)
+    d = np.arange(5.0).reshape(1, 5, 1)
+    f = Features(d, np.ones((1, 1), bool), np.zeros(1, int), ("target",))
+    model = ModularModel((Module("target", radius_bounds=(0, 3)),))
+    q = model.q_values(model.pack([2.0], [0.5], [1.0]), f)
+    np.testing.assert_allclose(q[0], 2.0 * 0.5 ** np.array([0, 0, 1, 2, 3]))
+
+
+def test_discount_zero_and_one():
+    d = np.array([[[0.0], [1.0], [2.5]]])
+    f = Features(d, np.ones((1, 1), bool), np.zeros(1, int), ("m",))
+    model = ModularModel((Module("m"),))
+    np.testing.assert_allclose(model.q_values(model.pack([1.0], [0.0]), f)[0], [1.0, 0.0, 0.0], atol=1e-250)
+    np.testing.assert_allclose(model.q_values(model.pack([1.0], [1.0]), f)[0], [1.0, 1.0, 1.0])
+
+
+def test_absent_objects_contribute_nothing():
+    f = random_features(0)
+    absent = Features(f.distance, np.zeros_like(f.present), f.module_of, f.module_names)
+    model = ModularModel(tuple(Module(n) for n in f.module_names))
+    theta = model.pack([1, -1, 1], [0.9, 0.5, 0.7])
+    np.testing.assert_array_equal(model.q_values(theta, absent), 0.0)
+
+
+def test_policy_is_softmax_with_eta():
+    f = random_features(1)
+    model = ModularModel(tuple(Module(n) for n in f.module_names), eta=3.0)
+    theta = model.pack([1, -1, 0.5], [0.9, 0.5, 0.7])
+    q = model.q_values(theta, f)
+    p = model.policy(theta, f)
+    expected = np.exp(3.0 * q) / np.exp(3.0 * q).sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(p, expected, rtol=1e-12)
+
+
+def test_estimated_eta_normalisation_keeps_policy():
+    f = random_features(2)
+    modules = tuple(Module(n) for n in f.module_names)
+    est = ModularModel(modules, estimate_eta=True)
+    theta = est.pack([0.5, -0.25, 0.25], [0.9, 0.5, 0.7], eta=8.0)
+    norm = est.normalize(theta)
+    np.testing.assert_allclose(np.abs(norm["normalized_rewards"]).sum(), 1.0)
+    assert norm["eta"] == pytest.approx(8.0)
+    fixed = ModularModel(modules, eta=norm["eta"])
+    theta_fixed = fixed.pack(norm["normalized_rewards"], norm["discounts"])
+    np.testing.assert_allclose(est.policy(theta, f), fixed.policy(theta_fixed, f), rtol=1e-10)
+
+
+def test_parameter_names_bounds_and_fixed():
+    model = ModularModel(
+        (Module("a", radius_bounds=(0, 2)), Module("b", fixed_discount=0.9)), estimate_eta=True,
+        eta_max=10.0,
+    )
+    assert model.parameter_names == ("a.reward", "a.discount", "a.radius", "b.reward")
+    np.testing.assert_array_equal(model.bounds, [[-10, 10], [0, 1], [0, 2], [-10, 10]])
+    _, discounts, _, _ = model.unpack(np.array([1.0, 0.3, 0.5, 2.0]))
+    np.testing.assert_allclose(discounts, [0.3, 0.9])
+
+
+def test_bad_input_errors():
+    f = random_features(0)
+    with pytest.raises(ValueError, match="unknown module name"):
+        ModularModel((Module("nope"),)).q_values([1.0, 0.5], f)
+    with pytest.raises(ValueError, match="discount"):
+        Module("a", discount_bounds=(0.0, 1.5))
+    with pytest.raises(ValueError, match="discount"):
+        Module("a", fixed_discount=-0.1)
+    with pytest.raises(ValueError, match="discounts must lie"):
+        ModularModel((Module("a"),)).pack([1.0], [1.2])
+    with pytest.raises(ValueError, match="theta must have 2 entries"):
+        ModularModel((Module("target"),)).q_values([1.0, 0.5, 0.3], f)
+    with pytest.raises(ValueError, match="objects must be one of"):
+        Module("a", objects="all")
+    with pytest.raises(ValueError, match="unique"):
+        ModularModel((Module("a"), Module("a")))

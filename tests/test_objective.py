@@ -1,0 +1,92 @@
+import numpy as np
+import pytest
+from _loops import loop_log_likelihood, loop_q
+
+from pmirl.features import Demonstrations, Features
+from pmirl.model import ModularModel
+from pmirl.modules import Module
+from pmirl.objective import Objective
+
+
+def setup(seed=0, n=20, a=4, estimate_eta=False, eta=1.7):
+    rng = np.random.default_rng(seed)
+    module_of = np.array([0, 0, 1, 2, 2])
+    f = Features(rng.uniform(0, 4, (n, a, 5)), rng.random((n, 5)) > 0.2, module_of, ("t", "o", "p"))
+    demos = Demonstrations(f, rng.integers(0, a, n))
+    model = ModularModel(
+        (Module("t"), Module("o", radius_bounds=(0, 1)), Module("p", objects="sum")),
+        estimate_eta=estimate_eta, eta=eta,
+    )
+    return rng, f, demos, model
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_log_likelihood_matches_loop(seed):
+    rng, f, demos, model = setup(seed)
+    r, g, rad = rng.uniform(-1, 1, 3), rng.uniform(0.05, 1, 3), np.array([0, 0.4, 0])
+    theta = model.pack(r, g, rad)
+    q = loop_q(r, g, rad, f.distance, f.present, f.module_of, ("nearest", "nearest", "sum"))
+    expected = loop_log_likelihood(q, demos.actions, 1.7)
+    assert Objective(model, demos).log_likelihood(theta) == pytest.approx(expected, rel=1e-12)
+
+
+def test_l1_penalty_eq_2_7():
+    rng, _, demos, model = setup(1)
+    theta = model.pack([0.5, -0.3, 0.2], [0.9, 0.5, 0.7], [0, 0.2, 0])
+    plain, pen = Objective(model, demos), Objective(model, demos, l1=2.0)
+    assert pen.penalized(theta) == pytest.approx(plain.log_likelihood(theta) - 2.0 * 1.0)
+
+
+def test_batch_equals_one_by_one():
+    rng, _, demos, model = setup(2, estimate_eta=True)
+    obj = Objective(model, demos)
+    b = model.bounds
+    thetas = rng.uniform(b[:, 0] / 10, b[:, 1] / 10, (16, model.n_parameters))
+    thetas[:, [1, 3, 6]] = rng.uniform(0, 1, (16, 3))
+    thetas[:, 4] = rng.uniform(0, 1, 16)
+    ll, _ = obj.batch(thetas)
+    np.testing.assert_allclose(ll, [obj.log_likelihood(t) for t in thetas], rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_gradient_matches_finite_differences(seed):
+    rng, _, demos, model = setup(seed, estimate_eta=True)
+    obj = Objective(model, demos, l1=0.3)
+    theta = model.pack(rng.uniform(0.2, 2, 3) * [1, -1, 1], rng.uniform(0.2, 0.95, 3), [0, 0.37, 0])
+    _, grad = obj.value_and_grad(theta)
+    h = 1e-6
+    fd = np.array([
+        (obj.penalized(theta + h * e) - obj.penalized(theta - h * e)) / (2 * h)
+        for e in np.eye(theta.size)
+    ])
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6)
+
+
+def test_hessian_matches_finite_differences_of_gradient():
+    rng, _, demos, model = setup(5)
+    obj = Objective(model, demos)
+    theta = model.pack([0.6, -0.4, 0.3], [0.7, 0.5, 0.8], [0, 0.6, 0])
+    hess = obj.hessian(theta)
+    h = 1e-5
+    fd = np.stack([
+        (obj.value_and_grad(theta + h * e)[1] - obj.value_and_grad(theta - h * e)[1]) / (2 * h)
+        for e in np.eye(theta.size)
+    ])
+    np.testing.assert_allclose(hess, fd, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(hess, hess.T, atol=1e-10)
+
+
+def test_uniform_q_gives_log_uniform_likelihood():
+    _, _, demos, model = setup(0)
+    theta = model.pack([0.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0, 0, 0])
+    assert Objective(model, demos).log_likelihood(theta) == pytest.approx(-len(demos) * np.log(4))
+
+
+def test_errors():
+    _, _, demos, model = setup(0)
+    with pytest.raises(ValueError, match="L1 weight"):
+        Objective(model, demos, l1=-1)
+    with pytest.raises(ValueError, match="NaN"):
+        Objective(model, demos).log_likelihood(np.full(model.n_parameters, np.nan))
+    with pytest.raises(ValueError, match="empty"):
+        Objective(model, demos.subset(np.zeros(len(demos), bool)))
