@@ -24,7 +24,7 @@ N_ACTIONS, N_MODULES, POPULATION = 7, 3, 16
 def numpy_log_likelihood(theta, distance, present, actions, eta=1.0):
     """The reference: eq. 2.5 with NumPy broadcasting (one instance per module)."""
     rewards, discounts = theta[0::2], theta[1::2]
-    q = np.where(present[:, None, :], rewards * discounts ** distance, 0.0).sum(-1)
+    q = np.where(present[:, None, :], rewards * discounts**distance, 0.0).sum(-1)
     z = eta * q
     return float((z[np.arange(len(actions)), actions] - logsumexp(z, axis=1)).sum())
 
@@ -48,20 +48,32 @@ def main() -> None:
     model = ModularModel(tuple(Module(f"m{i}") for i in range(N_MODULES)))
     rows = []
     for n in args.sizes:
-        f = Features(rng.uniform(0, 5, (n, N_ACTIONS, N_MODULES)), rng.random((n, N_MODULES)) > 0.1,
-                     np.arange(N_MODULES), tuple(model.module_names))
+        f = Features(
+            rng.uniform(0, 5, (n, N_ACTIONS, N_MODULES)),
+            rng.random((n, N_MODULES)) > 0.1,
+            np.arange(N_MODULES),
+            tuple(model.module_names),
+        )
         demos = Demonstrations(f, rng.integers(0, N_ACTIONS, n))
         obj = Objective(model, demos)
         pop = rng.uniform(0.1, 0.9, (POPULATION, model.n_parameters))
         theta = pop[0]
-        np_single = best_rate(lambda: numpy_log_likelihood(theta, f.distance, f.present,
-                                                           demos.actions), args.repeats, 1)
-        np_batch = best_rate(lambda: [numpy_log_likelihood(t, f.distance, f.present, demos.actions)
-                                      for t in pop], args.repeats, POPULATION)
+        np_single = best_rate(
+            lambda: numpy_log_likelihood(theta, f.distance, f.present, demos.actions),
+            args.repeats,
+            1,
+        )
+        np_batch = best_rate(
+            lambda: [numpy_log_likelihood(t, f.distance, f.present, demos.actions) for t in pop],
+            args.repeats,
+            POPULATION,
+        )
         jx_single = best_rate(lambda: obj.log_likelihood(theta), args.repeats, 1)
         jx_batch = best_rate(lambda: obj.batch(pop), args.repeats, POPULATION)
-        check = abs(obj.log_likelihood(theta) - numpy_log_likelihood(theta, f.distance, f.present,
-                                                                     demos.actions))
+        check = abs(
+            obj.log_likelihood(theta)
+            - numpy_log_likelihood(theta, f.distance, f.present, demos.actions)
+        )
         assert check < 1e-6 * n, f"pmirl and the NumPy reference disagree by {check}"
         rows.append((n, "single", jx_single, np_single))
         rows.append((n, f"batch of {POPULATION}", jx_batch, np_batch))

@@ -6,8 +6,12 @@ from pmirl.features import Demonstrations, Features, concatenate
 
 def make(n=4, a=3, k=4, seed=0):
     rng = np.random.default_rng(seed)
-    return Features(rng.uniform(0, 5, (n, a, k)), rng.random((n, k)) > 0.3,
-                    np.array([0, 0, 1, 1])[:k], ("x", "y"))
+    return Features(
+        rng.uniform(0, 5, (n, a, k)),
+        rng.random((n, k)) > 0.3,
+        np.array([0, 0, 1, 1])[:k],
+        ("x", "y"),
+    )
 
 
 def test_shape_errors():

@@ -17,8 +17,12 @@ def simulated(n, seed):
     """Softmax expert data from known parameters on random geometry with a wide distance range."""
     rng = np.random.default_rng(seed)
     module_of = np.array([0, 0, 1, 1, 2])
-    f = Features(rng.uniform(0, 8, (n, 5, 5)), np.ones((n, 5), bool), module_of,
-                 ("target", "obstacle", "path"))
+    f = Features(
+        rng.uniform(0, 8, (n, 5, 5)),
+        np.ones((n, 5), bool),
+        module_of,
+        ("target", "obstacle", "path"),
+    )
     truth_model = ModularModel(MODULES, eta=TRUE_ETA)
     p = truth_model.policy(truth_model.pack(TRUE_REWARDS, TRUE_DISCOUNTS), f)
     actions = (p.cumsum(1) > rng.random((n, 1))).argmax(1)
@@ -58,8 +62,11 @@ def test_optimizers_agree_and_intervals_cover(demos):
 def test_bounds_respected_and_seeded(method):
     d = simulated(300, seed=2)
     model = ModularModel(
-        (Module("target", reward_bounds=(0.2, 0.4), discount_bounds=(0.1, 0.3)),
-         Module("obstacle"), Module("path", radius_bounds=(0.0, 0.5))),
+        (
+            Module("target", reward_bounds=(0.2, 0.4), discount_bounds=(0.1, 0.3)),
+            Module("obstacle"),
+            Module("path", radius_bounds=(0.0, 0.5)),
+        ),
     )
     r1 = fit(model, d, method=method, random_state=7)
     r2 = fit(model, d, method=method, random_state=7)

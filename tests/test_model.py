@@ -47,7 +47,9 @@ def test_discount_zero_and_one():
     d = np.array([[[0.0], [1.0], [2.5]]])
     f = Features(d, np.ones((1, 1), bool), np.zeros(1, int), ("m",))
     model = ModularModel((Module("m"),))
-    np.testing.assert_allclose(model.q_values(model.pack([1.0], [0.0]), f)[0], [1.0, 0.0, 0.0], atol=1e-250)
+    np.testing.assert_allclose(
+        model.q_values(model.pack([1.0], [0.0]), f)[0], [1.0, 0.0, 0.0], atol=1e-250
+    )
     np.testing.assert_allclose(model.q_values(model.pack([1.0], [1.0]), f)[0], [1.0, 1.0, 1.0])
 
 
@@ -84,7 +86,8 @@ def test_estimated_eta_normalisation_keeps_policy():
 
 def test_parameter_names_bounds_and_fixed():
     model = ModularModel(
-        (Module("a", radius_bounds=(0, 2)), Module("b", fixed_discount=0.9)), estimate_eta=True,
+        (Module("a", radius_bounds=(0, 2)), Module("b", fixed_discount=0.9)),
+        estimate_eta=True,
         eta_max=10.0,
     )
     assert model.parameter_names == ("a.reward", "a.discount", "a.radius", "b.reward")

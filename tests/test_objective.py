@@ -15,7 +15,8 @@ def setup(seed=0, n=20, a=4, estimate_eta=False, eta=1.7):
     demos = Demonstrations(f, rng.integers(0, a, n))
     model = ModularModel(
         (Module("t"), Module("o", radius_bounds=(0, 1)), Module("p", objects="sum")),
-        estimate_eta=estimate_eta, eta=eta,
+        estimate_eta=estimate_eta,
+        eta=eta,
     )
     return rng, f, demos, model
 
@@ -55,10 +56,12 @@ def test_gradient_matches_finite_differences(seed):
     theta = model.pack(rng.uniform(0.2, 2, 3) * [1, -1, 1], rng.uniform(0.2, 0.95, 3), [0, 0.37, 0])
     _, grad = obj.value_and_grad(theta)
     h = 1e-6
-    fd = np.array([
-        (obj.penalized(theta + h * e) - obj.penalized(theta - h * e)) / (2 * h)
-        for e in np.eye(theta.size)
-    ])
+    fd = np.array(
+        [
+            (obj.penalized(theta + h * e) - obj.penalized(theta - h * e)) / (2 * h)
+            for e in np.eye(theta.size)
+        ]
+    )
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6)
 
 
@@ -68,10 +71,12 @@ def test_hessian_matches_finite_differences_of_gradient():
     theta = model.pack([0.6, -0.4, 0.3], [0.7, 0.5, 0.8], [0, 0.6, 0])
     hess = obj.hessian(theta)
     h = 1e-5
-    fd = np.stack([
-        (obj.value_and_grad(theta + h * e)[1] - obj.value_and_grad(theta - h * e)[1]) / (2 * h)
-        for e in np.eye(theta.size)
-    ])
+    fd = np.stack(
+        [
+            (obj.value_and_grad(theta + h * e)[1] - obj.value_and_grad(theta - h * e)[1]) / (2 * h)
+            for e in np.eye(theta.size)
+        ]
+    )
     np.testing.assert_allclose(hess, fd, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(hess, hess.T, atol=1e-10)
 

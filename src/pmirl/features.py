@@ -59,7 +59,8 @@ class Features:
             n_bad = int(bad.any(axis=(1, 2)).sum())
             first = int(np.argwhere(bad)[0][0])
             raise ValueError(
-                f"distance is NaN for a present object at {n_bad} decisions (first: decision {first})"
+                f"distance is NaN for a present object at {n_bad} decisions "
+                f"(first: decision {first})"
             )
         if (distance[np.broadcast_to(present[:, None, :], distance.shape)] < 0).any():
             raise ValueError("distance holds negative values for present objects")
@@ -86,7 +87,9 @@ class Features:
 
     def subset(self, index: np.ndarray) -> Features:
         """The features of a subset of decisions (boolean mask or integer index)."""
-        return Features(self.distance[index], self.present[index], self.module_of, self.module_names)
+        return Features(
+            self.distance[index], self.present[index], self.module_of, self.module_names
+        )
 
     def nearest(self) -> Features:
         """One instance per module: the nearest present object after each action.

@@ -46,7 +46,9 @@ def log_likelihood_of_actions(probabilities: np.ndarray, actions: np.ndarray) ->
     p = np.asarray(probabilities, dtype=np.float64)
     actions = np.asarray(actions, dtype=np.int64)
     if p.ndim != 2 or actions.shape != (p.shape[0],):
-        raise ValueError(f"need probabilities [N, A] and actions [N], got {p.shape}, {actions.shape}")
+        raise ValueError(
+            f"need probabilities [N, A] and actions [N], got {p.shape}, {actions.shape}"
+        )
     chosen = p[np.arange(len(actions)), actions]
     with np.errstate(divide="ignore"):
         return float(np.log(chosen).sum())

@@ -105,7 +105,10 @@ class ModularModel:
         return len(self._layout())
 
     def _base_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        rewards = np.array([m.fixed_reward if m.fixed_reward is not None else 0.0 for m in self.modules], dtype=np.float64)
+        rewards = np.array(
+            [m.fixed_reward if m.fixed_reward is not None else 0.0 for m in self.modules],
+            dtype=np.float64,
+        )
         discounts = np.array(
             [m.fixed_discount if m.fixed_discount is not None else 1.0 for m in self.modules]
         )
@@ -180,7 +183,9 @@ class ModularModel:
         ``normalized_rewards * eta`` gives the same policy as ``theta``: the reported eta is the
         confidence on the normalised scale, comparable across fits and models.
         """
-        rewards, discounts, radii, eta = (np.asarray(a) for a in self.unpack(self.check_theta(theta)))
+        rewards, discounts, radii, eta = (
+            np.asarray(a) for a in self.unpack(self.check_theta(theta))
+        )
         scale = float(np.abs(rewards).sum())
         normalized = rewards / scale if scale > 0 else np.full_like(rewards, np.nan)
         return {

@@ -46,7 +46,9 @@ class Module:
             raise ValueError("a module needs a non-empty name")
         lo, hi = self.reward_bounds
         if not lo <= hi:
-            raise ValueError(f"module '{self.name}': reward bounds {self.reward_bounds} are reversed")
+            raise ValueError(
+                f"module '{self.name}': reward bounds {self.reward_bounds} are reversed"
+            )
         lo, hi = self.discount_bounds
         if not 0.0 <= lo <= hi <= 1.0:
             raise ValueError(
@@ -60,7 +62,8 @@ class Module:
             lo, hi = self.radius_bounds
             if not 0.0 <= lo <= hi:
                 raise ValueError(
-                    f"module '{self.name}': radius bounds {self.radius_bounds} must be 0 <= lo <= hi"
+                    f"module '{self.name}': radius bounds {self.radius_bounds} "
+                    "must be 0 <= lo <= hi"
                 )
         if self.radius < 0:
             raise ValueError(f"module '{self.name}': radius {self.radius} is negative")

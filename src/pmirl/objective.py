@@ -73,9 +73,7 @@ class Objective:
         total = partial(_total, model)
         self._single = jax.jit(total)
         self._batch = jax.jit(jax.vmap(total, in_axes=(0, None, None, None, None, None)))
-        self._penalized_grad = jax.jit(
-            jax.value_and_grad(lambda th, *a: total(th, *a)[1])
-        )
+        self._penalized_grad = jax.jit(jax.value_and_grad(lambda th, *a: total(th, *a)[1]))
         self._penalized_hess = jax.jit(jax.hessian(lambda th, *a: total(th, *a)[1]))
         self._ll_hess = jax.jit(jax.hessian(lambda th, *a: total(th, *a)[0]))
 

@@ -85,7 +85,9 @@ class Trial:
         if self.heading_deg is not None:
             heading = np.asarray(self.heading_deg, dtype=np.float64).reshape(-1)
             if heading.shape != t.shape:
-                raise ValueError(f"{where}: heading_deg has {heading.size} entries, expected {t.size}")
+                raise ValueError(
+                    f"{where}: heading_deg has {heading.size} entries, expected {t.size}"
+                )
             object.__setattr__(self, "heading_deg", heading)
         if self.end is not None:
             object.__setattr__(self, "end", np.asarray(self.end, dtype=np.float64).reshape(2))
@@ -115,7 +117,7 @@ class ReadReport:
     """What a reader used and what it excluded, and why (nothing is dropped silently).
 
     Attributes:
-        n_files: files (or trials) read.
+        n_files: files read (for tables: trials read).
         n_samples_read: samples in the input.
         n_samples_used: samples kept.
         excluded: reason -> number of samples excluded for that reason.
@@ -129,7 +131,9 @@ class ReadReport:
     notes: tuple[str, ...] = ()
 
     def summary(self) -> str:
-        parts = [f"read {self.n_files} trials, {self.n_samples_read} samples; used {self.n_samples_used}"]
+        parts = [
+            f"read {self.n_files} files, {self.n_samples_read} samples; used {self.n_samples_used}"
+        ]
         for reason, count in self.excluded.items():
             parts.append(f"excluded {count}: {reason}")
         return "; ".join(parts)

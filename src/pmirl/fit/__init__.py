@@ -6,8 +6,6 @@ optimizer and optionally attaches likelihood-based intervals.
 
 from __future__ import annotations
 
-
-
 from pmirl.features import Demonstrations
 from pmirl.fit.cmaes import fit_cmaes
 from pmirl.fit.intervals import hessian_intervals, profile_intervals, profile_likelihood

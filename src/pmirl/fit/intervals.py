@@ -84,8 +84,9 @@ def profile_likelihood(
             b = [tuple(bb) for bb in bounds]
             b[index] = (grid[g], grid[g])
             x[index] = grid[g]
-            res = minimize(cost, x, jac=True, method="L-BFGS-B", bounds=b,
-                           options={"maxiter": max_iterations})
+            res = minimize(
+                cost, x, jac=True, method="L-BFGS-B", bounds=b, options={"maxiter": max_iterations}
+            )
             x = np.clip(res.x, bounds[:, 0], bounds[:, 1])
             out[g] = -res.fun
     return out
@@ -121,10 +122,16 @@ def profile_intervals(
         idx = np.flatnonzero(inside)
         lo_i, hi_i = idx.min(), idx.max()
         threshold = best - drop
-        lo = grid[lo_i] if lo_i == 0 else _crossing(
-            grid[lo_i - 1], prof[lo_i - 1], grid[lo_i], prof[lo_i], threshold)
-        hi = grid[hi_i] if hi_i == grid.size - 1 else _crossing(
-            grid[hi_i], prof[hi_i], grid[hi_i + 1], prof[hi_i + 1], threshold)
+        lo = (
+            grid[lo_i]
+            if lo_i == 0
+            else _crossing(grid[lo_i - 1], prof[lo_i - 1], grid[lo_i], prof[lo_i], threshold)
+        )
+        hi = (
+            grid[hi_i]
+            if hi_i == grid.size - 1
+            else _crossing(grid[hi_i], prof[hi_i], grid[hi_i + 1], prof[hi_i + 1], threshold)
+        )
         intervals[name] = (float(lo), float(hi))
         profiles[name] = {"grid": grid.tolist(), "profile": prof.tolist()}
     return intervals, profiles

@@ -71,7 +71,7 @@ class FitResult:
 
     @property
     def eta(self) -> float:
-        """Confidence on the normalised-reward scale (``normalized_rewards * eta`` is the policy)."""
+        """Confidence on the normalised-reward scale (``normalized_rewards * eta``: the policy)."""
         return float(self._normalized()["eta"])
 
     @property
@@ -94,7 +94,9 @@ class FitResult:
             "optimizer": self.optimizer,
             "modules": list(names),
             "parameters": self.parameters,
-            "normalized_rewards": dict(zip(names, map(float, self.normalized_rewards), strict=True)),
+            "normalized_rewards": dict(
+                zip(names, map(float, self.normalized_rewards), strict=True)
+            ),
             "discounts": dict(zip(names, map(float, self.discounts), strict=True)),
             "radii": dict(zip(names, map(float, self.radii), strict=True)),
             "eta": self.eta,
