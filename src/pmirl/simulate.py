@@ -4,8 +4,14 @@
 :class:`pmirl.domains.navigation_env.NavigationEnv` and records the walk as a
 :class:`pmirl.data.trial.Trial`, so that every reader, writer, fit and figure works on it
 unchanged. At every step the agent sees exactly the features the fit computes for that sample
-(:func:`state_features` builds them with :func:`pmirl.domains.navigation.trial_decisions`), and
-picks its action greedily or by sampling its softmax policy (thesis eq. 2.3).
+(:class:`WalkFeatures` builds them incrementally; :func:`state_features` is the slow reference
+through :func:`pmirl.domains.navigation.trial_decisions`, and the tests check that the two and
+the fit agree), and picks its action greedily or by sampling its softmax policy (eq. 2.3).
+
+The simulated walker takes constant steps of ``step_length`` (default 0.19 m, the real data's
+median), so the fit's ``step_length="median"`` gives its action outcomes exactly. A step into
+a wall is clamped (counted in ``Trial.meta["steps_clamped_at_wall"]``); the fit reads such a
+step as the nearest action, the only place where the fit's action can differ from the walker's.
 
 :class:`SyntheticSubject` holds the true parameters of one subject in each task: normalised
 rewards and discounts of the ``[target, obstacle, path]`` modules and the confidence ``eta``
@@ -23,6 +29,7 @@ start heading.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -33,11 +40,19 @@ import numpy as np
 
 from pmirl.data.trial import Trial
 from pmirl.domains.actions import heading_of, heading_vector
-from pmirl.domains.navigation import NavigationConfig, trial_decisions
+from pmirl.domains.navigation import (
+    NavigationConfig,
+    _advance,
+    _resample,
+    path_arc_length,
+    path_points,
+    track_path_progress,
+    trial_decisions,
+)
 from pmirl.domains.navigation_env import STEP_LENGTH_M, NavigationEnv
 from pmirl.domains.scenes import Scene, generate_scene
 from pmirl.features import Features
-from pmirl.model import ModularModel
+from pmirl.model import _TINY, ModularModel
 from pmirl.modules import Module
 
 MODULE_NAMES = ("target", "obstacle", "path")
@@ -51,8 +66,11 @@ THESIS_PARAMETERS: dict[int, dict[str, tuple[float, float, float]]] = {
 }
 """Thesis Figure 4.4: normalised rewards and discounts per task, ``[target, obstacle, path]``."""
 
-DEFAULT_ETA: dict[int, float] = {1: 40.0, 2: 40.0, 3: 40.0, 4: 40.0}
-"""Confidence per task on the normalised-reward scale (tuned: module docstring of tests)."""
+DEFAULT_ETA: dict[int, float] = {1: 120.0, 2: 50.0, 3: 50.0, 4: 60.0}
+"""Confidence per task on the normalised-reward scale, tuned so that the synthetic agent's
+action differs from its own greedy action by about 30 degrees on average (the thesis's
+modular agent differs from the humans by 26 to 39 degrees, Table 4.2). Measured on 16 walks
+per task after the thesis cut-offs: 29.8, 31.4, 29.6 and 29.9 degrees (standard error 1)."""
 
 
 class Agent(Protocol):
@@ -67,6 +85,10 @@ class Agent(Protocol):
 class ModelAgent:
     """A modular agent with fixed parameters: ``ModularModel`` plus ``theta``.
 
+    Q values and policy are those of :meth:`ModularModel.q_values` / :meth:`ModularModel.policy`
+    (thesis eq. 2.1 to 2.3), evaluated in NumPy with the module parameters unpacked once: a
+    walk asks for one decision at a time, where JAX's per-call dispatch would dominate.
+
     Args:
         model: the model (modules and eta treatment).
         theta: its parameter vector (:meth:`ModularModel.pack`).
@@ -74,22 +96,44 @@ class ModelAgent:
 
     model: ModularModel
     theta: np.ndarray
+    _arrays: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "theta", self.model.check_theta(self.theta))
+        theta = self.model.check_theta(self.theta)
+        object.__setattr__(self, "theta", theta)
+        rewards, discounts, radii, eta = self.model.unpack(theta)
+        arrays = (
+            np.asarray(rewards, float),
+            np.asarray(discounts, float),
+            np.asarray(radii, float),
+            float(eta),
+        )
+        object.__setattr__(self, "_arrays", arrays)
 
     def q_values(self, features: Features) -> np.ndarray:
         """Global Q ``[N, A]`` (thesis eq. 2.1, 2.2)."""
-        return self.model.q_values(self.theta, features)
+        f = self.model.prepare(features)
+        rewards, discounts, radii, _ = self._arrays
+        m = f.module_of
+        excess = np.maximum(f.distance - radii[m], 0.0)
+        per_object = rewards[m] * np.exp(excess * np.log(np.maximum(discounts[m], _TINY)))
+        return np.where(f.present[:, None, :], per_object, 0.0).sum(axis=-1)
 
     def policy(self, features: Features) -> np.ndarray:
         """Softmax action probabilities ``[N, A]`` (thesis eq. 2.3)."""
-        return self.model.policy(self.theta, features)
+        z = self._arrays[3] * self.q_values(features)
+        z = z - z.max(axis=1, keepdims=True)
+        p = np.exp(z)
+        return p / p.sum(axis=1, keepdims=True)
 
 
 def synthetic_model(eta_max: float = 1000.0) -> ModularModel:
     """The model of the synthetic subjects: target, obstacle, path; nearest object; eta fitted
-    through scaled rewards (:class:`ModularModel` with ``estimate_eta=True``)."""
+    through scaled rewards (:class:`ModularModel` with ``estimate_eta=True``).
+
+    ``eta_max`` defaults to 1000, not the model's 100: on the normalised scale the walkers'
+    confidence is 50 to 120 (:data:`DEFAULT_ETA`), so scaled rewards ``eta * r`` reach about
+    115, beyond the default bound."""
     return ModularModel(
         tuple(Module(name) for name in MODULE_NAMES), estimate_eta=True, eta_max=eta_max
     )
@@ -192,6 +236,127 @@ def state_features(
     return decisions.features.subset(row)
 
 
+class WalkFeatures:
+    """The fit's features of a walk's latest sample, computed incrementally as the walk goes.
+
+    Equal to :func:`state_features` (and so to :func:`pmirl.domains.navigation.trial_decisions`
+    on the finished walk) at every sample with a previous step, in ``O(1)`` per sample instead
+    of re-reading the whole walk: the progress along the path is tracked with the same
+    causal filter as :func:`pmirl.domains.navigation.track_path_progress`, one sample at a
+    time. The tests compare the two on whole walks.
+
+    Args:
+        scene: the scene walked.
+        config: the navigation settings (the fit's; ``heading="displacement"``).
+        step_length: metres per step of the walk (used for the action outcomes when
+            ``config.step_length`` is ``"median"`` or ``"observed"``).
+    """
+
+    def __init__(self, scene: Scene, config: NavigationConfig, step_length: float) -> None:
+        _check_config(config)
+        self.scene = scene
+        self.config = config
+        self.step_length = (
+            float(config.step_length)
+            if not isinstance(config.step_length, str)
+            else float(step_length)
+        )
+        self._positions: list[np.ndarray] = []
+        self.progress = 0.0
+        self._tracking = config.path_object in ("next_waypoint", "lookahead")
+        self._grid = None
+        if self._tracking and path_arc_length(scene.path)[-1] > 0:
+            resolution = inspect.signature(track_path_progress).parameters["resolution_m"].default
+            points, arc = _resample(scene.path, resolution)
+            spacing = arc[1] - arc[0]
+            self._grid = (points, arc)
+            self._free = int(np.floor(config.progress_free_advance_m / spacing + 1e-9))
+            self._slope = config.progress_jump_penalty * spacing
+            self._cost = np.full(arc.size, np.inf)
+            self._cost[0] = 0.0
+
+    def append(self, position) -> None:
+        """Add the walk's next sample."""
+        p = np.asarray(position, dtype=np.float64).reshape(2).copy()
+        self._positions.append(p)
+        if self._grid is not None:
+            points, arc = self._grid
+            cost = _advance(self._cost, self._free, self._slope) + np.hypot(*(points - p).T)
+            best = int(cost.argmin())
+            self._cost = cost - cost[best]
+            self.progress = float(arc[best])
+
+    def features(
+        self, heading_deg: float, target_removed_at=None, obstacle_removed_at=None
+    ) -> Features:
+        """Features ``[1, A, K]`` of the latest sample.
+
+        Args:
+            heading_deg: the heading to use when the latest sample has no previous step of at
+                least ``config.min_step_m`` (the first sample, or a walker stopped by a wall;
+                the fit drops such decisions). Otherwise the heading is the direction of the
+                last step, as in the fit.
+            target_removed_at / obstacle_removed_at: sample at which each object was taken,
+                -1 if still there (None: all there).
+        """
+        if not self._positions:
+            raise ValueError("append a position before asking for features")
+        config, scene = self.config, self.scene
+        t = len(self._positions) - 1
+        p = self._positions[-1]
+        heading = float(heading_deg)
+        if t >= 1:
+            step = p - self._positions[-2]
+            if np.hypot(*step) >= config.min_step_m:
+                heading = float(heading_of(step))
+        outcomes = config.actions.outcomes(p[None], np.array([heading]), self.step_length)
+        columns = []
+        for objects, removed in (
+            (scene.targets, target_removed_at),
+            (scene.obstacles, obstacle_removed_at),
+        ):
+            removed = np.full(len(objects), -1) if removed is None else np.asarray(removed)
+            columns.append(_nearest(objects, removed, t, p, config.k_nearest))
+        if config.path_object == "nearest_waypoint":
+            point = path_points(scene.path, p[None], config.path_object)
+        else:
+            point = path_points(
+                scene.path,
+                p[None],
+                config.path_object,
+                config.lookahead_m,
+                np.array([self.progress]),
+            )
+        columns.append((point, np.ones(1, bool)))
+        objects = np.concatenate([c[0] for c in columns], axis=0)  # [K, 2]
+        present = np.concatenate([c[1] for c in columns])
+        module_of = np.concatenate([np.full(c[1].size, m) for m, c in enumerate(columns)]).astype(
+            np.int64
+        )
+        gap = outcomes[:, :, None, :] - objects[None, None, :, :]
+        distance = np.where(present[None, None, :], np.hypot(gap[..., 0], gap[..., 1]), 0.0)
+        return Features(distance, present[None, :], module_of, config.module_names)
+
+
+def _nearest(objects: np.ndarray, removed: np.ndarray, t: int, p: np.ndarray, k: int | None):
+    """The ``k`` present objects nearest to ``p`` at sample ``t`` (all, in order, if None),
+    padded as absent: positions ``[k, 2]`` and presence ``[k]`` (as the fit chooses them)."""
+    present = (removed < 0) | (removed > t)
+    if objects.shape[0] == 0:  # k absent columns (none when k is None), as in the fit
+        n = 0 if k is None else k
+        return np.zeros((n, 2)), np.zeros(n, bool)
+    if k is None:
+        return objects, present
+    current = np.hypot(*(objects - p).T)
+    order = np.argsort(np.where(present, current, np.inf), kind="stable")[:k]
+    chosen, chosen_present = objects[order], present[order]
+    if order.size < k:
+        pad = k - order.size
+        chosen = np.vstack([chosen, np.zeros((pad, 2))])
+        chosen_present = np.concatenate([chosen_present, np.zeros(pad, bool)])
+    return chosen, chosen_present
+
+
 # ----- walking --------------------------------------------------------------------------------
 
 
@@ -232,9 +397,9 @@ def walk(
 ) -> Trial:
     """Walk ``agent`` through ``scene`` from its start until the end point or ``max_steps``.
 
-    At each sample the agent gets the fit's features of its state (:func:`state_features`)
-    and picks an action: ``"softmax"`` samples its ``policy`` with ``seed``, ``"greedy"`` takes
-    the argmax of its ``q_values`` (lowest index on ties).
+    At each sample the agent gets the fit's features of its state (:class:`WalkFeatures`, a
+    ``Features`` with one decision) and picks an action: ``"softmax"`` samples its ``policy``
+    with ``seed``, ``"greedy"`` takes the argmax of its ``q_values`` (lowest index on ties).
 
     Args:
         scene: the scene to walk.
@@ -267,22 +432,18 @@ def walk(
         **(env_options or {}),
     )
     env.reset(seed=int(rng.integers(2**31)))
+    tracker = WalkFeatures(scene, config, step_length)
+    tracker.append(env.position)
     terminated = truncated = False
-    actions, total = [], 0.0
+    actions, total, clamped = [], 0.0, 0
     while not (terminated or truncated):
-        features = state_features(
-            scene,
-            env.positions,
-            step_length,
-            env.heading_deg,
-            env.target_removed_at,
-            env.obstacle_removed_at,
-            config,
-        )
+        features = tracker.features(env.heading_deg, env.target_removed_at, env.obstacle_removed_at)
         action = _choose(agent, features, sampling, rng)
-        _, reward, terminated, truncated, _ = env.step(action)
+        _, reward, terminated, truncated, info = env.step(action)
+        tracker.append(env.position)
         actions.append(action)
         total += reward
+        clamped += int(info["clamped"])
     position = env.positions
     return Trial(
         subject=subject,
@@ -306,6 +467,7 @@ def walk(
             "targets_collected": int((env.target_removed_at >= 0).sum()),
             "obstacles_hit": int((env.obstacle_removed_at >= 0).sum()),
             "return": float(total),
+            "steps_clamped_at_wall": int(clamped),
             "step_length": float(step_length),
         },
     )
