@@ -1,0 +1,32 @@
+"""pmirl: parameterized modular inverse reinforcement learning (Shun Zhang, 2015).
+
+Explain behaviour as the sum of a few sub-task modules and recover, from (state, action)
+samples, each module's reward, discount (and radius) and the agent's confidence eta.
+
+Pipeline: data (:mod:`pmirl.data`) -> features (:mod:`pmirl.features`, :mod:`pmirl.domains`)
+-> model (:mod:`pmirl.model`) -> objective (:mod:`pmirl.objective`) -> fit (:mod:`pmirl.fit`)
+-> evaluate (:mod:`pmirl.metrics`, :mod:`pmirl.evaluate`).
+"""
+
+from pmirl import _jax  # noqa: F401  (enables float64 in JAX before anything else)
+from pmirl.estimator import ModularIRL
+from pmirl.features import Demonstrations, Features
+from pmirl.fit import FitResult, fit
+from pmirl.model import ModularModel
+from pmirl.modules import Module
+from pmirl.objective import Objective, log_likelihood
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Demonstrations",
+    "Features",
+    "FitResult",
+    "ModularIRL",
+    "ModularModel",
+    "Module",
+    "Objective",
+    "fit",
+    "log_likelihood",
+    "__version__",
+]

@@ -7,7 +7,7 @@ subtracts ``lambda * sum_m |r_m|``.
 :class:`Objective` binds a model to a data set once (geometry already in the features) and
 exposes jit-compiled, pure functions of ``theta``: single, batched over a population ``[P, D]``,
 gradient and Hessian. Data arrays are passed as jit arguments, never baked in as constants, so
-one compilation serves every data set of the same shape.
+one compilation serves every data set of the same (padded) shape and model.
 """
 
 from __future__ import annotations
@@ -34,80 +34,131 @@ def l1_penalty(rewards, weight):
     return weight * jnp.sum(jnp.abs(rewards))
 
 
-def _total(model: ModularModel, theta, distance, present, module_of, actions, l1):
+def _total(model: ModularModel, theta, distance, present, module_of, actions, weights, l1):
     rewards, discounts, radii, eta = model.unpack(theta)
     q = q_from_arrays(rewards, discounts, radii, distance, present, module_of)
-    ll = jnp.sum(softmax_log_likelihood(q, actions, eta))
+    ll = jnp.sum(softmax_log_likelihood(q, actions, eta, weights))
     return ll, ll - l1_penalty(rewards, l1)
 
 
+# Module-level jit with the (frozen, hashable) model as a static argument: every objective of
+# the same model and padded shape shares one compilation.
+@partial(jax.jit, static_argnums=0)
+def _single(model, theta, *args):
+    return _total(model, theta, *args)
+
+
+@partial(jax.jit, static_argnums=0)
+def _batch(model, thetas, *args):
+    return jax.vmap(lambda th: _total(model, th, *args))(thetas)
+
+
+@partial(jax.jit, static_argnums=0)
+def _value_and_grad(model, theta, *args):
+    return jax.value_and_grad(lambda th: _total(model, th, *args)[1])(theta)
+
+
+@partial(jax.jit, static_argnums=(0, 1))
+def _hessian(model, penalized, theta, *args):
+    return jax.hessian(lambda th: _total(model, th, *args)[int(penalized)])(theta)
+
+
+def padded_size(n: int, minimum: int = 64) -> int:
+    """The padded number of decisions for ``n``: the smallest ``m * 2**k >= n`` with ``m`` in
+    4..8 (at most 25% padding, few distinct shapes, so few recompilations), at least
+    ``minimum``."""
+    n = max(int(n), minimum)
+    k = max(n.bit_length() - 3, 0)
+    m = -(-n // (1 << k))
+    return m << k
+
+
 class Objective:
-    """Log likelihood and penalised objective of one model on one data set.
+    """Log likelihood (eq. 2.5) and penalised objective (eq. 2.7) of one model on one data set.
+
+    The decisions are padded (with weight 0) to :func:`padded_size` so that data sets of
+    similar size reuse one compilation (JAX recompiles for every new shape).
 
     Args:
         model: the modular model.
         demos: expert decisions; their features are prepared (aligned, "nearest" reduced) once.
         l1: the L1 weight lambda of eq. 2.7 (0 for plain maximum likelihood).
+        weights: ``[N]`` non-negative weight of each decision (default 1; 0 leaves a decision
+            out, e.g. the held-out trials of a cross-validation fold).
+        pad_to: padded number of decisions (default :func:`padded_size`; ``len(demos)`` for none).
 
     Attributes:
-        n_evaluations: how many parameter vectors have been evaluated (a population counts P).
+        n_decisions: decisions with a positive weight.
+        n_evaluations: parameter vectors evaluated so far (a population of P counts P).
     """
 
-    def __init__(self, model: ModularModel, demos: Demonstrations, l1: float = 0.0) -> None:
+    def __init__(
+        self,
+        model: ModularModel,
+        demos: Demonstrations,
+        l1: float = 0.0,
+        weights: np.ndarray | None = None,
+        pad_to: int | None = None,
+    ) -> None:
         if l1 < 0:
             raise ValueError(f"the L1 weight must be >= 0, got {l1}")
-        if len(demos) == 0:
-            raise ValueError("no decisions to fit: the demonstrations are empty")
+        n = len(demos)
+        w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+        if w.shape != (n,):
+            raise ValueError(f"weights must have shape ({n},), got {w.shape}")
+        if (w < 0).any() or not np.isfinite(w).all():
+            raise ValueError("weights must be finite and >= 0")
+        if not w.sum() > 0:
+            raise ValueError("no decisions to fit: the demonstrations are empty or all weights 0")
+        features = model.prepare(demos.features)
+        size = padded_size(n) if pad_to is None else int(pad_to)
+        if size < n:
+            raise ValueError(f"pad_to={size} is smaller than the {n} decisions")
+        pad = size - n
         self.model = model
         self.l1 = float(l1)
-        features = model.prepare(demos.features)
-        self.n_decisions = len(demos)
+        self.weights = w
+        self.n_decisions = int((w > 0).sum())
+        self.n_evaluations = 0
         self._args = (
-            jnp.asarray(features.distance),
-            jnp.asarray(features.present),
+            jnp.asarray(np.pad(features.distance, ((0, pad), (0, 0), (0, 0)))),
+            jnp.asarray(np.pad(features.present, ((0, pad), (0, 0)))),
             jnp.asarray(features.module_of),
-            jnp.asarray(demos.actions),
+            jnp.asarray(np.pad(demos.actions, (0, pad))),
+            jnp.asarray(np.pad(w, (0, pad))),
             self.l1,
         )
-        self.n_evaluations = 0
-        total = partial(_total, model)
-        self._single = jax.jit(total)
-        self._batch = jax.jit(jax.vmap(total, in_axes=(0, None, None, None, None, None)))
-        self._penalized_grad = jax.jit(jax.value_and_grad(lambda th, *a: total(th, *a)[1]))
-        self._penalized_hess = jax.jit(jax.hessian(lambda th, *a: total(th, *a)[1]))
-        self._ll_hess = jax.jit(jax.hessian(lambda th, *a: total(th, *a)[0]))
 
     def log_likelihood(self, theta) -> float:
-        """Sum of per-decision log likelihoods (eq. 2.5) at ``theta``."""
+        """Weighted sum of per-decision log likelihoods (eq. 2.5) at ``theta``."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        return float(self._single(jnp.asarray(theta), *self._args)[0])
+        return float(_single(self.model, jnp.asarray(theta), *self._args)[0])
 
     def penalized(self, theta) -> float:
         """Eq. 2.7: log likelihood minus the L1 term."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        return float(self._single(jnp.asarray(theta), *self._args)[1])
+        return float(_single(self.model, jnp.asarray(theta), *self._args)[1])
 
     def batch(self, thetas) -> tuple[np.ndarray, np.ndarray]:
         """Log likelihood and penalised objective of a population ``[P, D]`` in one call."""
         thetas = self.model.check_theta(np.atleast_2d(thetas))
         self.n_evaluations += thetas.shape[0]
-        ll, pen = self._batch(jnp.asarray(thetas), *self._args)
+        ll, pen = _batch(self.model, jnp.asarray(thetas), *self._args)
         return np.asarray(ll), np.asarray(pen)
 
     def value_and_grad(self, theta) -> tuple[float, np.ndarray]:
         """Penalised objective and its exact gradient (autodiff)."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        value, grad = self._penalized_grad(jnp.asarray(theta), *self._args)
+        value, grad = _value_and_grad(self.model, jnp.asarray(theta), *self._args)
         return float(value), np.asarray(grad)
 
     def hessian(self, theta, penalized: bool = False) -> np.ndarray:
         """Hessian ``[D, D]`` of the log likelihood (or of the penalised objective)."""
         theta = self.model.check_theta(theta)
-        fn = self._penalized_hess if penalized else self._ll_hess
-        return np.asarray(fn(jnp.asarray(theta), *self._args))
+        return np.asarray(_hessian(self.model, bool(penalized), jnp.asarray(theta), *self._args))
 
 
 def log_likelihood(model: ModularModel, theta, demos: Demonstrations) -> float:
