@@ -1,0 +1,147 @@
+"""Small helpers shared by the experiment scripts (one file per thesis table or figure).
+
+- Seeds: :func:`spawn_seeds` derives independent, reproducible integer seeds from one seed
+  (``numpy.random.SeedSequence.spawn``), so that item ``i`` of a run (a layout, a subject, a
+  restart) gets the same seed whatever the other items are or how many there are after it.
+- Progress: :func:`progress` is a ``rich`` progress bar that is a no-op when disabled (tests, CI).
+- Output: :func:`write_json`, :func:`write_csv` and :func:`markdown_table` write the tables every
+  experiment produces next to each other (``<stem>.json``, ``<stem>.csv``, ``<stem>.md``);
+  :func:`to_jsonable` turns NumPy scalars and arrays (and tuples, Paths) into plain JSON values.
+- Formatting: :func:`fmt` prints a number with fixed digits (``"—"`` for None or NaN).
+
+Example::
+
+    seeds = spawn_seeds(config.seed, config.n_layouts)
+    with progress(len(seeds), "fitting", enabled=show) as advance:
+        for s in seeds:
+            ...
+            advance()
+    write_csv(out / "table.csv", rows)
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+def spawn_seeds(seed: int, n: int) -> list[int]:
+    """``n`` independent integer seeds derived from ``seed`` (stable: the first ``k`` do not
+    depend on ``n``)."""
+    if n < 0:
+        raise ValueError(f"the number of seeds must be >= 0, got {n}")
+    children = np.random.SeedSequence(int(seed)).spawn(int(n))
+    return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in children]
+
+
+def spawn_rngs(seed: int, n: int) -> list[np.random.Generator]:
+    """``n`` independent Generators derived from ``seed`` (see :func:`spawn_seeds`)."""
+    return [np.random.default_rng(s) for s in spawn_seeds(seed, n)]
+
+
+@contextmanager
+def progress(total: int, description: str, enabled: bool = True) -> Iterator[Callable[..., None]]:
+    """A ``rich`` progress bar over ``total`` steps; yields ``advance(n=1, description=None)``.
+
+    With ``enabled=False`` nothing is printed and ``advance`` does nothing.
+    """
+    if not enabled:
+        yield lambda n=1, description=None: None
+        return
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        transient=False,
+    ) as bar:
+        task = bar.add_task(description, total=total)
+
+        def advance(n: int = 1, description: str | None = None) -> None:
+            if description is None:
+                bar.advance(task, n)
+            else:
+                bar.update(task, advance=n, description=description)
+
+        yield advance
+
+
+def to_jsonable(value):
+    """``value`` with NumPy scalars/arrays, tuples, Paths and dataclasses made JSON-ready.
+
+    Non-finite floats become None (JSON has no NaN/inf).
+    """
+    if is_dataclass(value) and not isinstance(value, type):
+        return to_jsonable(asdict(value))
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return to_jsonable(value.item())
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: Path, value) -> Path:
+    """Write ``to_jsonable(value)`` as indented JSON; returns ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(to_jsonable(value), indent=2) + "\n")
+    return path
+
+
+def write_csv(path: Path, rows: Sequence[dict], columns: Sequence[str] | None = None) -> Path:
+    """Write dict rows as CSV with a header (``columns``: default the first row's keys)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    columns = list(columns or (rows[0].keys() if rows else []))
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="raise")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: to_jsonable(row.get(k)) for k in columns})
+    return path
+
+
+def fmt(value, digits: int = 2) -> str:
+    """A number with ``digits`` decimals; ``"—"`` for None or NaN; strings pass through."""
+    if value is None:
+        return "—"
+    if isinstance(value, str):
+        return value
+    value = float(value)
+    if not math.isfinite(value):
+        return "—"
+    return f"{value:.{digits}f}"
+
+
+def markdown_table(rows: Sequence[Sequence], header: Sequence[str]) -> str:
+    """A GitHub-flavoured Markdown table from rows of cells (already formatted or numbers)."""
+    cells = [[c if isinstance(c, str) else fmt(c) for c in row] for row in rows]
+    for i, row in enumerate(cells):
+        if len(row) != len(header):
+            raise ValueError(f"row {i} has {len(row)} cells, the header has {len(header)}")
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in cells]
+    return "\n".join(lines)

@@ -1,0 +1,540 @@
+"""Thesis Table 4.1: recover two modules' rewards and discounts from a greedy gridworld expert.
+
+Section 4.1.1: a 20x20 grid, 2 modules with 5 objects each, the agent sees the nearest object of
+each module; the modular Q (eq. 2.1, 2.2) of known parameters gives the expert's policy on *all*
+states, and modular IRL recovers ``(r1, r2, gamma1, gamma2)``. Three tasks (the thesis's truth):
+``(1, 1, 0.9, 0.9)``, ``(1, 1, 0.9, 0.1)``, ``(1, -1, 0.9, 0.9)``.
+
+For every task and every seeded random layout this builds the greedy expert and fits with CMA-ES
+(or L-BFGS) in two settings side by side:
+
+- ``eta-estimated``: eta fitted jointly (:class:`pmirl.model.ModularModel` with
+  ``estimate_eta=True``: scaled rewards ``u = eta * r`` bounded by ``eta_max``); the rewards are
+  only identified up to scale, so they are reported scaled so that ``max_m |r_m| = 1``.
+- ``eta-fixed``: the thesis's setting, eta = 1 and rewards bounded in [-1, 1].
+
+Reported per task and setting: truth, the thesis's recovered values, our mean, std and min-max
+over the layouts, the profile-likelihood interval of every parameter (for the first
+``interval_layouts`` layouts; the Markdown shows layout 0's), the policy agreement (mean, min;
+:func:`pmirl.metrics.policy_agreement`, ties in the true Q count as agreement), and the fitted
+and the truth's log likelihood (the truth's is maximised over eta in the ``eta-estimated``
+setting). Where ``ll_fit >= ll_truth`` the optimiser did its job and a wrong discount means the
+data do not determine it (the thesis's own explanation of its 0.54). That explanation is also
+measured directly and without eta: :func:`policy_equivalent_set` lists every parameter set on a
+grid whose greedy policy is the expert's on every state, and the table prints each parameter's
+range over that set ("same policy as the truth").
+
+Rewards in the tables: ``r_m / max_m |r_m|``, so that the thesis's display (largest reward 1) and
+ours compare directly, in both settings. The CSV/JSON also hold the normalised rewards
+(``sum |r| = 1``), the raw fitted values and eta.
+
+Defaults and why:
+
+- ``objects="nearest"``: the thesis's agent "only considers the closest object in each module";
+  ``"sum"`` (every object contributes) is available for comparison.
+- ``ties="all"``: with 4 moves and Manhattan distances, a quarter to a half of the states have
+  two equally good moves (an object diagonal from the agent). A lowest-index tie-break
+  (``ties="lowest"``) makes the expert's choice there depend on the action order, and the
+  likelihood then favours parameters that break those ties the same way; with ``"all"`` each
+  tied optimal action is demonstrated once, so the truth maximises the likelihood as eta grows
+  (:func:`pmirl.domains.gridworld.expert_demonstrations`).
+- ``eta_max=1000``: a greedy expert is the ``eta -> infinity`` limit, so eta runs to its bound;
+  with ``eta_max=100`` the small Q differences of a module with discount 0.1 are not expressed
+  and agreement on Task 2 drops to about 0.97-0.99.
+
+CLI (the lead's ``pmirl reproduce table-4.1``) maps onto :class:`Config` and :func:`run`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from pmirl.domains.gridworld import (
+    TIE_RULES,
+    expert_demonstrations,
+    grid_features,
+    random_layout,
+)
+from pmirl.experiments import _common
+from pmirl.experiments._common import fmt, markdown_table, spawn_seeds, write_csv, write_json
+from pmirl.fit import METHODS, fit
+from pmirl.fit.intervals import profile_intervals
+from pmirl.metrics import best_action_sets, policy_agreement
+from pmirl.model import ModularModel
+from pmirl.modules import OBJECT_MODES, Module
+from pmirl.objective import Objective
+
+#: The thesis's three tasks, ``(r1, r2, gamma1, gamma2)`` (Table 4.1, "Ground Truth").
+THESIS_TASKS: tuple[tuple[float, float, float, float], ...] = (
+    (1.0, 1.0, 0.9, 0.9),
+    (1.0, 1.0, 0.9, 0.1),
+    (1.0, -1.0, 0.9, 0.9),
+)
+#: The thesis's recovered values for those tasks (Table 4.1, "Recovered").
+THESIS_RECOVERED: tuple[tuple[float, float, float, float], ...] = (
+    (1.0, 1.0, 0.87, 0.91),
+    (1.0, 1.0, 0.89, 0.01),
+    (1.0, -1.0, 0.86, 0.54),
+)
+SETTINGS = ("eta-estimated", "eta-fixed")
+SETTING_LABELS = {"eta-estimated": "eta estimated", "eta-fixed": "eta = 1 (thesis)"}
+CSV_COLUMNS = (
+    "task",
+    "setting",
+    "parameter",
+    "truth",
+    "thesis",
+    "mean",
+    "std",
+    "min",
+    "max",
+    "n_layouts",
+    "interval_low",
+    "interval_high",
+    "interval_layout",
+    "equivalent_low",
+    "equivalent_high",
+    "agreement_mean",
+    "agreement_min",
+    "eta_mean",
+    "ll_fit_mean",
+    "ll_truth_mean",
+)
+
+
+@dataclass
+class Config:
+    """Settings of the Table 4.1 reproduction (defaults: the thesis's).
+
+    Attributes:
+        size: grid side (thesis: 20).
+        n_objects: objects per module (thesis: 5).
+        n_layouts: random layouts per task (seeded from ``seed``; the same layouts for every task).
+        tasks: true ``(r_1..r_M, gamma_1..gamma_M)`` per task (thesis: :data:`THESIS_TASKS`).
+        objects: ``"nearest"`` (thesis, default) or ``"sum"``, for the expert and the fit.
+        ties: greedy expert's ties, ``"all"`` (default) or ``"lowest"`` (module docstring).
+        moves: 4 or 8 grid moves (the metric is the move set's shortest path).
+        seed: master seed (layouts and optimizer seeds are spawned from it).
+        method: ``"cmaes"`` (thesis) or ``"lbfgs"``.
+        restarts: CMA-ES restarts (IPOP). 0 suffices with ``objects="nearest"`` (the fit's
+            likelihood reaches the truth's on every task and layout); with ``"sum"`` one
+            Task 2 layout in ten stalls in a local optimum (agreement 0.935) unless
+            ``restarts=2`` (then agreement 1 everywhere, about 3x the fitting time).
+        eta_max: bound on eta in the ``eta-estimated`` setting.
+        settings: which of :data:`SETTINGS` to run.
+        intervals: ``"profile"`` or None.
+        interval_layouts: profile intervals and policy-equivalent sets for the first this many
+            layouts of each task (the Markdown shows layout 0's).
+        n_grid: profile grid points per parameter.
+        level: interval coverage.
+        equivalence_grid: grid points per axis of :func:`policy_equivalent_set` (0: skip it).
+    """
+
+    size: int = 20
+    n_objects: int = 5
+    n_layouts: int = 10
+    tasks: tuple[tuple[float, ...], ...] = THESIS_TASKS
+    objects: str = "nearest"
+    ties: str = "all"
+    moves: int = 4
+    seed: int = 0
+    method: str = "cmaes"
+    restarts: int = 0
+    eta_max: float = 1000.0
+    settings: tuple[str, ...] = SETTINGS
+    intervals: str | None = "profile"
+    interval_layouts: int = 1
+    n_grid: int = 11
+    level: float = 0.95
+    equivalence_grid: int = 41
+
+    def __post_init__(self) -> None:
+        self.tasks = tuple(tuple(float(v) for v in t) for t in self.tasks)
+        self.settings = tuple(self.settings)
+        if not self.tasks:
+            raise ValueError("tasks is empty")
+        for i, task in enumerate(self.tasks):
+            if len(task) < 2 or len(task) % 2:
+                raise ValueError(
+                    f"task {i + 1} must list (r_1..r_M, gamma_1..gamma_M), got {task}"
+                )
+            if len(task) != len(self.tasks[0]):
+                raise ValueError("all tasks must have the same number of modules")
+            m = len(task) // 2
+            if any(not 0.0 <= g <= 1.0 for g in task[m:]):
+                raise ValueError(f"task {i + 1}: discounts must lie in [0, 1], got {task[m:]}")
+            if any(abs(r) > 1.0 for r in task[:m]):
+                raise ValueError(f"task {i + 1}: rewards must lie in [-1, 1], got {task[:m]}")
+        if self.objects not in OBJECT_MODES:
+            raise ValueError(f"objects must be one of {OBJECT_MODES}, got '{self.objects}'")
+        unknown = [s for s in self.settings if s not in SETTINGS]
+        if unknown or not self.settings:
+            raise ValueError(f"settings must be a non-empty subset of {SETTINGS}, got {unknown}")
+        if self.intervals not in (None, "profile"):
+            raise ValueError(f"intervals must be 'profile' or None, got '{self.intervals}'")
+        if self.n_layouts < 1:
+            raise ValueError(f"n_layouts must be >= 1, got {self.n_layouts}")
+        if self.ties not in TIE_RULES:
+            raise ValueError(f"ties must be one of {TIE_RULES}, got '{self.ties}'")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got '{self.method}'")
+        if self.moves not in (4, 8):
+            raise ValueError(f"moves must be 4 or 8, got {self.moves}")
+        if self.equivalence_grid and self.equivalence_grid < 2:
+            raise ValueError(f"equivalence_grid must be 0 or >= 2, got {self.equivalence_grid}")
+
+    def thesis_values(self, task_index: int) -> tuple[float, ...] | None:
+        """The thesis's recovered values for task ``task_index`` if it is one of the thesis's."""
+        task = self.tasks[task_index]
+        for truth, recovered in zip(THESIS_TASKS, THESIS_RECOVERED, strict=True):
+            if len(task) == len(truth) and np.allclose(task, truth):
+                return recovered
+        return None
+
+    @property
+    def n_modules(self) -> int:
+        return len(self.tasks[0]) // 2
+
+    @property
+    def module_names(self) -> tuple[str, ...]:
+        return tuple(f"module{i + 1}" for i in range(self.n_modules))
+
+    @property
+    def parameter_labels(self) -> tuple[str, ...]:
+        m = self.n_modules
+        return tuple(f"r{i + 1}" for i in range(m)) + tuple(f"gamma{i + 1}" for i in range(m))
+
+
+def _models(config: Config) -> dict[str, ModularModel]:
+    modules = tuple(Module(n, objects=config.objects) for n in config.module_names)
+    out = {"truth": ModularModel(modules)}
+    if "eta-estimated" in config.settings:
+        out["eta-estimated"] = ModularModel(modules, estimate_eta=True, eta_max=config.eta_max)
+    if "eta-fixed" in config.settings:
+        out["eta-fixed"] = ModularModel(modules, estimate_eta=False, eta=1.0)
+    return out
+
+
+def _truth_log_likelihood(objective: Objective, model: ModularModel, task) -> float:
+    """The truth's log likelihood; with eta estimated, maximised over eta within the bounds.
+
+    Evaluated one parameter vector at a time (the shape the fit has already compiled).
+    """
+    m = len(task) // 2
+    rewards, discounts = np.array(task[:m]), np.array(task[m:])
+    if not model.estimate_eta:
+        return float(objective.batch(model.pack(rewards, discounts)[None])[0][0])
+    top = model.eta_max / max(np.abs(rewards).max(), 1e-12)
+
+    def cost(log_eta: float) -> float:
+        theta = model.pack(rewards, discounts, eta=float(np.exp(log_eta)))
+        return -float(objective.batch(theta[None])[0][0])
+
+    res = minimize_scalar(cost, bounds=(np.log(1e-2), np.log(top)), method="bounded",
+                          options={"xatol": 1e-3})
+    return -min(float(res.fun), cost(np.log(top)))
+
+
+def policy_equivalent_set(
+    model: ModularModel, features, q_true: np.ndarray, n_grid: int = 21,
+    max_candidates: int = 1_000_000,
+    atol: float = 1e-9,
+) -> dict | None:
+    """Every grid parameter set whose greedy policy agrees with ``q_true`` on all decisions.
+
+    The thesis explains a wrongly recovered discount by "a range of parameters [that] can
+    explain the same observed policy"; this measures that range directly, without eta (a greedy
+    policy only depends on the ordering of the Q values, so on the rewards up to scale). The
+    candidates are the rewards scaled so that ``max_m |r_m| = 1`` (one module at +1 or -1, the
+    others on ``linspace(-1, 1, n_grid)``) times discounts on ``linspace(0, 1, n_grid)`` per
+    module; a candidate is *equivalent* when at every decision each of its best actions (within
+    a tolerance ``atol`` times the largest possible ``|Q|``) is a true best action. So it
+    has policy agreement 1 whatever its tie-break, and a candidate indifferent between a good and
+    a bad move (e.g. a discount of 1, which makes a module's Q constant) is not equivalent.
+
+    Args:
+        model: gives the modules (object mode, radii) of the candidates; eta is irrelevant.
+        features: the decisions (all states of a layout).
+        q_true: ``[N, A]`` the expert's Q.
+        n_grid: grid points per axis.
+        max_candidates: return None above this many candidates (many modules).
+        atol: tolerance for a candidate's ties, relative to the largest possible ``|Q|``.
+
+    Returns:
+        ``{"n_candidates", "n_equivalent", "ranges": {label: [lo, hi] or None}}`` with labels
+        ``r1..rM`` (rewards / max|r|) and ``gamma1..gammaM``, or None (too many candidates).
+    """
+    m = len(model.modules)
+    axis = np.linspace(-1.0, 1.0, n_grid)
+    gammas = np.linspace(0.0, 1.0, n_grid)
+    n_candidates = m * 2 * n_grid ** (m - 1) * n_grid**m
+    if n_candidates > max_candidates:
+        return None
+    prepared = model.prepare(features)
+    n, a = q_true.shape
+    radii = np.array([mod.radius for mod in model.modules])[prepared.module_of]
+    # Decisions laid out action-major, [A*N], so that the max over actions is a fast reduction.
+    excess = np.maximum(prepared.distance - radii, 0.0).transpose(1, 0, 2).reshape(a * n, -1)
+    present = np.tile(prepared.present, (a, 1))  # [A*N, K]
+    # basis[m, g] = sum over module m's objects of gamma_g ** excess: Q = sum_m r_m basis[m, g_m].
+    basis = np.zeros((m, n_grid, n * a))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(excess.shape[1]):
+            powers = np.where(excess[None, :, k] == 0, 1.0, gammas[:, None] ** excess[None, :, k])
+            basis[prepared.module_of[k]] += powers * present[None, :, k]
+    best = np.asarray(best_action_sets(q_true))
+    others = (np.stack(np.meshgrid(*([axis] * (m - 1)), indexing="ij"), -1).reshape(-1, m - 1)
+              if m > 1 else np.zeros((1, 0)))
+    rewards = np.concatenate(
+        [np.insert(others, i, sign, axis=1) for i in range(m) for sign in (1.0, -1.0)]
+    )  # [R, M]: module i at +-1, the others on the axis
+    gidx = np.stack(np.meshgrid(*([np.arange(n_grid)] * m), indexing="ij"), -1).reshape(-1, m)
+    equivalent = np.zeros((len(gidx), len(rewards)), dtype=bool)
+    # Equivalent <=> at every decision the best truly-best action beats every other action by
+    # more than the tie tolerance (so no other action is among the candidate's best).
+    only_best = np.where(best.T, 0.0, -np.inf).ravel()  # [A*N]
+    only_wrong = np.where(best.T, -np.inf, 0.0).ravel()
+    tolerance = atol * max(float(np.abs(basis).max(axis=(1, 2)).sum()), 1.0)
+    for j, g in enumerate(gidx):
+        q = rewards @ basis[np.arange(m), g]  # [R, A*N]
+        top_best = (q + only_best).reshape(len(rewards), a, n).max(axis=1)
+        top_wrong = (q + only_wrong).reshape(len(rewards), a, n).max(axis=1)
+        equivalent[j] = (top_wrong < top_best - tolerance).all(axis=1)
+    cand_g = np.repeat(gidx, len(rewards), axis=0)
+    cand_r = np.tile(rewards, (len(gidx), 1))
+    equivalent = equivalent.ravel()
+    labels = [f"r{i + 1}" for i in range(m)] + [f"gamma{i + 1}" for i in range(m)]
+    values = np.concatenate([cand_r, gammas[cand_g]], axis=1)
+    ranges = {
+        label: ([round(float(values[equivalent, j].min()), 10),
+                 round(float(values[equivalent, j].max()), 10)]
+                if equivalent.any() else None)
+        for j, label in enumerate(labels)
+    }
+    return {"n_candidates": int(len(cand_r)), "n_equivalent": int(equivalent.sum()),
+            "grid": n_grid, "ranges": ranges}
+
+
+def _fit_one(config: Config, model: ModularModel, demos, q_true, features, seed: int, task,
+             want_intervals: bool) -> dict:
+    objective = Objective(model, demos)
+    result = fit(model, demos, method=config.method, random_state=seed, objective=objective,
+                 **({"restarts": config.restarts} if config.method == "cmaes" else {}))
+    normalized = result.normalized_rewards
+    scale = np.abs(normalized).max()
+    max_scaled = normalized / scale if scale > 0 else normalized
+    record = {
+        "values": [float(v) for v in (*max_scaled, *result.discounts)],
+        "normalized_rewards": normalized.tolist(),
+        "raw_params": result.params.tolist(),
+        "eta": result.eta,
+        "agreement": policy_agreement(q_true, model.q_values(result.params, features)),
+        "ll_fit": result.log_likelihood,
+        "ll_truth": _truth_log_likelihood(objective, model, task),
+        "n_evaluations": result.n_evaluations,
+        "fit_seconds": result.wall_time,
+        "message": result.message,
+        "at_bounds": result.at_bounds(),
+    }
+    if want_intervals:
+        names = model.parameter_names
+        if model.estimate_eta:
+            # Scaled rewards (eta * r) have no interval worth showing; profile the discounts.
+            names = tuple(n for n in names if n.endswith(".discount"))
+        intervals, _ = profile_intervals(objective, result.params, names=list(names),
+                                         level=config.level, n_grid=config.n_grid)
+        # Parameter order: module rewards then discounts, labelled like the table.
+        ordered = [f"{n}.reward" for n in config.module_names] + [
+            f"{n}.discount" for n in config.module_names
+        ]
+        record["intervals"] = {
+            label: list(intervals[name]) if name in names else None
+            for label, name in zip(config.parameter_labels, ordered, strict=True)
+        }
+    return record
+
+
+def _summaries(config: Config, records: dict) -> list[dict]:
+    rows = []
+    for t, task in enumerate(config.tasks):
+        thesis = config.thesis_values(t) or [None] * len(task)
+        equivalent = records[t]["equivalent"][0] if records[t]["equivalent"] else None
+        for setting in config.settings:
+            recs = records[t][setting]
+            values = np.array([r["values"] for r in recs])  # [L, 2M]
+            agreement = np.array([r["agreement"] for r in recs])
+            first = recs[0] if "intervals" in recs[0] else None
+            for j, label in enumerate(config.parameter_labels):
+                interval = first["intervals"][label] if first else None
+                eq = equivalent["ranges"][label] if equivalent else None
+                rows.append({
+                    "task": t + 1,
+                    "setting": setting,
+                    "parameter": label,
+                    "truth": task[j],
+                    "thesis": thesis[j],
+                    "mean": float(values[:, j].mean()),
+                    "std": float(values[:, j].std()),
+                    "min": float(values[:, j].min()),
+                    "max": float(values[:, j].max()),
+                    "n_layouts": len(recs),
+                    "interval_low": interval[0] if interval else None,
+                    "interval_high": interval[1] if interval else None,
+                    "interval_layout": 0 if first else None,
+                    "equivalent_low": eq[0] if eq else None,
+                    "equivalent_high": eq[1] if eq else None,
+                    "agreement_mean": float(agreement.mean()),
+                    "agreement_min": float(agreement.min()),
+                    "eta_mean": float(np.mean([r["eta"] for r in recs])),
+                    "ll_fit_mean": float(np.mean([r["ll_fit"] for r in recs])),
+                    "ll_truth_mean": float(np.mean([r["ll_truth"] for r in recs])),
+                })
+    return rows
+
+
+def _interval_cell(low, high) -> str:
+    return "—" if low is None else f"[{low:.2f}, {high:.2f}]"
+
+
+def _markdown(config: Config, rows: list[dict], wall: float) -> str:
+    labels = config.parameter_labels
+    m = config.n_modules
+    header = ["Task", "Row", *[lab.replace("gamma", "γ") for lab in labels],
+              "agreement mean (min)", "ll fit / truth"]
+    table = []
+    for t, task in enumerate(config.tasks):
+        task_rows = [r for r in rows if r["task"] == t + 1]
+        table.append([f"{t + 1}", "ground truth", *[fmt(v, 2) for v in task], "", ""])
+        if config.thesis_values(t):
+            table.append([f"{t + 1}", "thesis, recovered",
+                          *[fmt(v, 2) for v in config.thesis_values(t)], "", ""])
+        first = task_rows[:len(labels)]
+        if first[0]["equivalent_low"] is not None:
+            step = 1.0 / (config.equivalence_grid - 1)
+            table.append([f"{t + 1}", f"same policy as the truth, layout 0 (grid steps "
+                          f"{2 * step:.3g} / {step:.3g})",
+                          *[_interval_cell(r["equivalent_low"], r["equivalent_high"])
+                            for r in first], "", ""])
+        for setting in config.settings:
+            sel = [r for r in task_rows if r["setting"] == setting]
+            lab = SETTING_LABELS[setting]
+            agree = f"{sel[0]['agreement_mean']:.4f} ({sel[0]['agreement_min']:.4f})"
+            ll = f"{sel[0]['ll_fit_mean']:.1f} / {sel[0]['ll_truth_mean']:.1f}"
+            table.append([f"{t + 1}", f"ours, {lab}: mean ± std",
+                          *[f"{r['mean']:.2f} ± {r['std']:.2f}" for r in sel], agree, ll])
+            table.append([f"{t + 1}", "  min – max",
+                          *[f"{r['min']:.2f} – {r['max']:.2f}" for r in sel], "", ""])
+            if sel[0]["interval_layout"] is not None:
+                cells = [
+                    "—" if setting == "eta-estimated" and j < m
+                    else _interval_cell(r["interval_low"], r["interval_high"])
+                    for j, r in enumerate(sel)
+                ]
+                table.append([f"{t + 1}", f"  {config.level:.0%} profile interval, layout 0",
+                              *cells, "", ""])
+    notes = [
+        "# Table 4.1 — parameter recovery in the gridworld (thesis section 4.1.1)\n",
+        f"{config.size}x{config.size} grid, {config.n_modules} modules x {config.n_objects} "
+        f"objects, {config.n_layouts} random layouts per task (seed {config.seed}), "
+        f"{config.moves} moves, objects = `{config.objects}`, greedy expert on all states "
+        f"(ties = `{config.ties}`), optimizer `{config.method}`, eta_max = {config.eta_max:g}. "
+        f"Wall time {wall:.1f} s.\n",
+        markdown_table(table, header),
+        "",
+        "- Rewards are shown as r / max|r| (the thesis's display: largest reward 1) in both "
+        "settings; with eta estimated they are only identified up to scale.",
+        "- Agreement: share of all states where the fitted model's best move is a true best "
+        "move (ties in the true Q count as agreement).",
+        "- 'll fit / truth': mean log likelihood of the fit and of the true parameters (with eta "
+        "estimated, the truth at its best eta within the bound). fit >= truth: the optimiser "
+        "found at least the truth's likelihood, so a miss is a parameter the data do not "
+        "determine, not a failed search.",
+        "- 'same policy as the truth': the range of each parameter over all grid parameter sets "
+        "(rewards / max|r| and discounts on a grid, steps shown for rewards / discounts) whose "
+        "greedy policy equals the expert's on every state: the thesis's 'range of parameters "
+        "[that] can explain the same observed policy', measured directly and independent of "
+        "eta. On a grid, so a slight underestimate of the range: any fit with agreement 1 is in "
+        "the set too.",
+        f"- Profile intervals: layout 0 of each task, {config.n_grid} grid points per parameter "
+        "plus the estimate, crossings interpolated linearly; with eta estimated only the "
+        "discounts are profiled (the rewards' scale is eta's). They are conditional on the eta "
+        "bound: a greedy expert is the eta -> infinity limit, and where small Q differences "
+        "matter (Task 2, gamma2 = 0.1) the likelihood at bounded eta prefers larger margins, so "
+        "the interval can exclude a truth that reproduces the policy exactly; the "
+        "'same policy' row is the eta-free statement.",
+    ]
+    return "\n".join(notes) + "\n"
+
+
+def run(config: Config | None, out: Path | str, progress: bool = True) -> dict:
+    """Run the reproduction and write ``table-4.1.{md,csv,json}`` into ``out``.
+
+    Args:
+        config: the settings (None: :class:`Config()`, the thesis's).
+        out: output folder (created).
+        progress: show a rich progress bar.
+
+    Returns:
+        ``{"config", "rows" (the CSV rows), "tasks" (per task: per-layout fit records of each
+        setting and the policy-equivalent sets), "wall_time_s", "files"}``.
+    """
+    config = config or Config()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    models = _models(config)
+    layout_seeds = spawn_seeds(config.seed, config.n_layouts)
+    fit_seeds = spawn_seeds(config.seed + 1, config.n_layouts)
+    layouts = [random_layout(config.size, config.n_modules, config.n_objects, s,
+                             moves=config.moves, module_names=config.module_names)
+               for s in layout_seeds]
+    truth_model = models["truth"]
+    m = config.n_modules
+    records: dict[int, dict[str, list]] = {}
+    total = len(config.tasks) * config.n_layouts * len(config.settings)
+    with _common.progress(total, "Table 4.1", progress) as advance:
+        for t, task in enumerate(config.tasks):
+            records[t] = {"equivalent": [], **{s: [] for s in config.settings}}
+            theta_true = truth_model.pack(task[:m], task[m:])
+            for i, layout in enumerate(layouts):
+                features = grid_features(layout)
+                q_true = truth_model.q_values(theta_true, features)
+                demos = expert_demonstrations(layout, truth_model, theta_true, policy="greedy",
+                                              ties=config.ties)
+                detailed = i < config.interval_layouts
+                if detailed and config.equivalence_grid:
+                    records[t]["equivalent"].append(
+                        policy_equivalent_set(truth_model, features, q_true,
+                                              n_grid=config.equivalence_grid))
+                for setting in config.settings:
+                    rec = _fit_one(config, models[setting], demos, q_true, features,
+                                   fit_seeds[i], task,
+                                   config.intervals == "profile" and detailed)
+                    rec["layout"] = {"seed": layout_seeds[i],
+                                     "objects": [c.tolist() for c in layout.objects]}
+                    rec["n_decisions"] = len(demos)
+                    records[t][setting].append(rec)
+                    advance(description=f"Table 4.1: task {t + 1}, layout {i + 1}, {setting}")
+    rows = _summaries(config, records)
+    wall = time.perf_counter() - start
+    files = {
+        "md": out / "table-4.1.md",
+        "csv": out / "table-4.1.csv",
+        "json": out / "table-4.1.json",
+    }
+    files["md"].write_text(_markdown(config, rows, wall))
+    write_csv(files["csv"], rows, CSV_COLUMNS)
+    result = {
+        "config": asdict(config),
+        "rows": rows,
+        "tasks": {f"task{t + 1}": records[t] for t in records},
+        "wall_time_s": wall,
+        "files": {k: str(v) for k, v in files.items()},
+    }
+    write_json(files["json"], result)
+    return result

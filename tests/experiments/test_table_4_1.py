@@ -1,0 +1,133 @@
+"""Tests for pmirl.experiments.table_4_1 (thesis Table 4.1) on tiny and realistic configurations."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from pmirl.domains.gridworld import GridLayout, grid_features, random_layout
+from pmirl.experiments.table_4_1 import (
+    CSV_COLUMNS,
+    THESIS_RECOVERED,
+    THESIS_TASKS,
+    Config,
+    policy_equivalent_set,
+    run,
+)
+from pmirl.metrics import best_action_sets, policy_agreement
+from pmirl.model import ModularModel
+from pmirl.modules import Module
+
+
+def test_tiny_run_writes_the_three_files(tmp_path):
+    config = Config(size=6, n_objects=1, n_layouts=2, tasks=(THESIS_TASKS[2],), n_grid=5,
+                    equivalence_grid=5)
+    result = run(config, tmp_path, progress=False)
+    for name in ("table-4.1.md", "table-4.1.csv", "table-4.1.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    with (tmp_path / "table-4.1.csv").open() as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+    assert tuple(reader.fieldnames) == CSV_COLUMNS
+    assert len(rows) == 2 * 4  # settings x parameters
+    assert {r["setting"] for r in rows} == {"eta-estimated", "eta-fixed"}
+    for r in rows:
+        assert 0.0 <= float(r["agreement_min"]) <= float(r["agreement_mean"]) <= 1.0
+        assert float(r["min"]) <= float(r["mean"]) <= float(r["max"])
+        assert r["n_layouts"] == "2"
+    thesis = [float(r["thesis"]) for r in rows if r["setting"] == "eta-fixed"]
+    assert thesis == list(THESIS_RECOVERED[2])
+    # Every discount got a profile interval (layout 0) in both settings; rewards only with eta=1.
+    by_key = {(r["setting"], r["parameter"]): r for r in rows}
+    assert by_key[("eta-estimated", "r1")]["interval_low"] == ""
+    for setting, label in itertools.product(("eta-estimated", "eta-fixed"), ("gamma1", "gamma2")):
+        lo, hi = (float(by_key[(setting, label)][k]) for k in ("interval_low", "interval_high"))
+        assert 0.0 <= lo <= hi <= 1.0
+    md = (tmp_path / "table-4.1.md").read_text()
+    assert "thesis, recovered" in md and "same policy as the truth" in md
+    data = json.loads((tmp_path / "table-4.1.json").read_text())
+    assert data["config"]["size"] == 6
+    assert len(data["tasks"]["task1"]["eta-fixed"]) == 2
+    assert result["rows"][0]["task"] == 1
+
+
+def test_sum_objects_single_setting_without_intervals(tmp_path):
+    config = Config(size=5, n_objects=2, n_layouts=1, tasks=((1.0, 0.5, 0.8, 0.6),),
+                    objects="sum", settings=("eta-fixed",), intervals=None, equivalence_grid=0)
+    result = run(config, tmp_path, progress=False)
+    assert {r["setting"] for r in result["rows"]} == {"eta-fixed"}
+    assert all(r["thesis"] is None and r["interval_low"] is None for r in result["rows"])
+    assert "thesis, recovered" not in (tmp_path / "table-4.1.md").read_text()
+
+
+def test_config_rejects_bad_input():
+    with pytest.raises(ValueError, match="r_1..r_M"):
+        Config(tasks=((1.0, 1.0, 0.9),))
+    with pytest.raises(ValueError, match="discounts"):
+        Config(tasks=((1.0, 1.0, 0.9, 1.5),))
+    with pytest.raises(ValueError, match="objects"):
+        Config(objects="all")
+    with pytest.raises(ValueError, match="settings"):
+        Config(settings=("eta-free",))
+    with pytest.raises(ValueError, match="ties"):
+        Config(ties="first")
+    with pytest.raises(ValueError, match="method"):
+        Config(method="adam")
+    assert Config(tasks=((1.0, 0.5, -0.5, 0.9, 0.8, 0.7),)).thesis_values(0) is None
+
+
+def slow_equivalent(model, features, q_true, n_grid):
+    """Loop version: every grid candidate whose best actions (with ties) are all truly best."""
+    axis = np.linspace(-1, 1, n_grid)
+    gammas = np.linspace(0, 1, n_grid)
+    true_best = best_action_sets(q_true)
+    found = []
+    for i, sign, other, g1, g2 in itertools.product(range(2), (1.0, -1.0), axis, gammas, gammas):
+        rewards = [sign, other] if i == 0 else [other, sign]
+        q = model.q_values(model.pack(rewards, [g1, g2]), features)
+        if not (best_action_sets(q) & ~true_best).any():
+            assert policy_agreement(q_true, q) == 1.0
+            found.append((*rewards, g1, g2))
+    return np.array(found)
+
+
+@pytest.mark.parametrize("objects", ["nearest", "sum"])
+def test_policy_equivalent_set_matches_loop_version(objects):
+    layout = random_layout(4, 2, 2, seed=3)
+    model = ModularModel(tuple(Module(n, objects=objects) for n in layout.module_names))
+    features = grid_features(layout)
+    q_true = model.q_values(model.pack([1.0, 0.5], [0.75, 0.25]), features)
+    fast = policy_equivalent_set(model, features, q_true, n_grid=5)
+    slow = slow_equivalent(model, features, q_true, 5)
+    assert fast["n_equivalent"] == len(slow) > 0
+    for j, label in enumerate(("r1", "r2", "gamma1", "gamma2")):
+        assert fast["ranges"][label] == pytest.approx([slow[:, j].min(), slow[:, j].max()])
+    # The truth (on the grid) reproduces its own policy.
+    assert fast["ranges"]["gamma2"][0] <= 0.25 <= fast["ranges"]["gamma2"][1]
+
+
+def test_policy_equivalent_set_excludes_other_policies():
+    layout = GridLayout(5, ("a", "b"), (np.array([[0, 0]]), np.array([[2, 3]])))
+    model = ModularModel((Module("a"), Module("b")))
+    features = grid_features(layout)
+    q_true = model.q_values(model.pack([1.0, -1.0], [0.5, 0.5]), features)
+    out = policy_equivalent_set(model, features, q_true, n_grid=5)
+    assert 0 < out["n_equivalent"] < out["n_candidates"]
+    assert out["ranges"]["r1"][0] > 0  # seeking object a is determined
+    # A discount of 1 makes module a's Q constant: never the same policy.
+    assert out["ranges"]["gamma1"][1] < 1.0
+
+
+@pytest.mark.slow
+def test_thesis_config_recovers_the_policy_with_eta_estimated(tmp_path):
+    """The full thesis configuration (20x20, 5 objects per module, 10 layouts, 3 tasks)."""
+    result = run(Config(), tmp_path, progress=False)
+    for row in result["rows"]:
+        if row["setting"] == "eta-estimated":
+            assert row["agreement_min"] >= 0.99, row
+            if row["parameter"].startswith("r"):
+                assert np.sign(row["mean"]) == np.sign(row["truth"])
