@@ -34,9 +34,9 @@ Quiet = Annotated[bool, typer.Option("--quiet", help="No progress bars.")]
 
 def _done(summary: dict | None, out: Path) -> None:
     console.print(f"[green]wrote[/green] {out}")
-    if summary and summary.get("files"):
-        for f in summary["files"]:
-            console.print(f"  {f}")
+    files = (summary or {}).get("files") or []
+    for f in files.values() if isinstance(files, dict) else files:
+        console.print(f"  {f}")
 
 
 def _parse_floats(text: str, n: int | None, what: str) -> tuple[float, ...]:
