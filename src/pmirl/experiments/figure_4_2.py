@@ -1,0 +1,546 @@
+"""Thesis Figure 4.2: sample efficiency of modular IRL against non-modular Bayesian IRL.
+
+Section 4.1.2: a gridworld with 4 modules of 4 objects each; an expert acts on the modular Q
+(eq. 2.1, 2.2: ``Q(s, a) = sum_m r_m gamma_m ** d_m(s')``, ``d_m`` the distance after the move to
+module ``m``'s nearest object). Both learners see the same ``n`` expert state-action pairs;
+"policy agreement" (:func:`pmirl.metrics.policy_agreement`) is the share of *all* states where the
+learned policy's action is one of the true modular Q's best actions (ties count for any of them).
+
+For every repetition (a fresh seeded random layout) and every sample size this draws ``n`` states
+uniformly *with replacement* (so sizes above the number of states are allowed, and ``n`` samples
+cover about ``S (1 - exp(-n / S))`` distinct states: 63 of 100 for ``n = 100``, 98 for ``400``),
+asks the expert for its action in each, and fits three learners to the same samples:
+
+- ``modular_fixed``: modular IRL recovering the rewards with the discounts fixed at the truth
+  (:class:`pmirl.modules.Module` ``fixed_discount``), as the thesis did ("we make our modular IRL
+  algorithm recover the same [as Bayesian IRL, i.e. rewards]"). With discounts fixed the Q is
+  linear in the rewards and the log likelihood (eq. 2.5) is concave: one L-BFGS start suffices.
+- ``modular_free``: modular IRL with rewards and discounts free (multi-start L-BFGS).
+- ``birl``: Bayesian IRL (Ramachandran & Amir 2007, :mod:`pmirl.baselines.bayesian_irl`), one
+  reward per state on the tabular gridworld MDP (:func:`pmirl.mdp.gridworld_mdp`, the same
+  moves, discount ``birl_gamma``), Laplacian prior, PolicyWalk; its policy is the optimal policy of
+  the posterior-mean reward (the paper's estimate).
+
+Conventions and choices (all in :class:`Config`):
+
+- Greedy expert (default): the argmax of the true modular Q. Where several moves tie (4 moves and
+  Manhattan distances: a corner, or two moves leading to cells equally far from every module),
+  ``expert_ties="random"`` picks one of them uniformly (seeded), so the demonstrations carry no
+  trace of the action order; ``"lowest"`` takes the lowest action index
+  (:func:`pmirl.domains.gridworld.expert_demonstrations`'s rule).
+- Reward scale: a greedy expert is the ``eta -> infinity`` limit of eq. 2.3, and its samples are
+  (except at ties) perfectly explained by the true reward *direction*, so the likelihood keeps
+  rising with the reward scale. The modular fits fix eta = 1 and bound each reward by
+  ``modular_reward_bound`` (default 1000): with a tight bound (3 or 10) the maximiser sits in a
+  corner of the box and its reward *ratios* are distorted (agreement stalls at 0.91-0.94 even
+  with all states observed); with 1000 it reaches 1.0.
+- BIRL's confidence ``birl_alpha = 20``: with alpha = 1 the posterior hardly feels a
+  deterministic expert (acceptance 0.8-0.9, agreement 0.8 at 400 samples); 20 to 50 give
+  0.99-1.0 at 400 samples. Chains of 20,000 steps with 5,000 burn-in: the log posterior
+  plateaus after 5,000-10,000 steps at 100 samples, and 80,000-step chains give the same
+  agreement (0.82-0.90) as 20,000-step ones.
+- Wall time per fit: ``wall_time_s`` is the whole fit. For the modular learners it includes
+  building the :class:`pmirl.objective.Objective` and one warm-up evaluation of the gradient and
+  the batch function (``compile_time_s``): that is where jit compilation happens, the first time
+  a model and padded data shape are seen (:mod:`pmirl.objective` shares one compilation per
+  model and :func:`pmirl.objective.padded_size`, so a run compiles a few times, in its first
+  layout, and later fits cost milliseconds); ``fit_time_s`` is the rest (L-BFGS and the Q on all
+  states).
+
+CLI (the lead's ``pmirl reproduce figure-4.2``) maps onto :class:`Config` and :func:`run`.
+Bayesian IRL runs much faster with single-threaded BLAS (``OPENBLAS_NUM_THREADS=1`` set before
+NumPy is imported, see :mod:`pmirl.baselines.bayesian_irl`); this module does not set it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import t as student_t
+
+from pmirl.baselines.bayesian_irl import BayesianIRL
+from pmirl.domains.gridworld import (
+    EXPERT_POLICIES,
+    GridLayout,
+    grid_features,
+    random_layout,
+    true_q,
+)
+from pmirl.experiments import _common
+from pmirl.experiments._common import markdown_table, spawn_seeds, write_csv, write_json
+from pmirl.features import Demonstrations
+from pmirl.fit import fit
+from pmirl.mdp import TabularMDP, gridworld_mdp
+from pmirl.metrics import best_action_sets, greedy_actions, policy_agreement
+from pmirl.model import ModularModel
+from pmirl.modules import Module
+from pmirl.objective import Objective
+
+#: Learners, in plotting order.
+METHODS = ("modular_fixed", "modular_free", "birl")
+METHOD_LABELS = {
+    "modular_fixed": "modular IRL (discounts fixed)",
+    "modular_free": "modular IRL (discounts free)",
+    "birl": "Bayesian IRL",
+}
+EXPERT_TIES = ("random", "lowest")
+CSV_COLUMNS = (
+    "method",
+    "n_samples",
+    "mean_agreement",
+    "ci_low",
+    "ci_high",
+    "std_agreement",
+    "min_agreement",
+    "n_repetitions",
+    "mean_distinct_states",
+    "mean_wall_time_s",
+    "mean_compile_time_s",
+    "mean_fit_time_s",
+)
+STEM = "figure-4.2"
+
+
+@dataclass
+class Config:
+    """Settings of the Figure 4.2 reproduction (module docstring for the reasons).
+
+    Attributes:
+        size: grid side (the thesis's code: 10, i.e. 100 states).
+        n_objects: objects per module (thesis: 4).
+        rewards: true module rewards (one per module; thesis: 4 modules).
+        discounts: true module discounts (our choice; the thesis does not list them).
+        moves: 4 or 8 grid moves (distance metric: the move set's shortest path).
+        sample_sizes: numbers of expert state-action pairs, drawn with replacement.
+        n_repetitions: repetitions per size; each has its own random layout.
+        seed: master seed (layouts, samples, tie-breaks, optimizer starts and chains).
+        expert: ``"greedy"`` (default) or ``"softmax"`` (eq. 2.3 with ``expert_eta``).
+        expert_eta: the softmax expert's confidence.
+        expert_ties: the greedy expert's ties: ``"random"`` (default) or ``"lowest"``.
+        methods: which of :data:`METHODS` to run.
+        modular_reward_bound: modular fits bound each reward in ``[-b, b]`` (eta fixed at 1).
+        modular_free_starts: L-BFGS starts of the free-discount fit (non-concave).
+        modular_fixed_starts: L-BFGS starts of the fixed-discount fit (concave: 1 suffices).
+        birl_gamma: discount of Bayesian IRL's MDP.
+        birl_steps: PolicyWalk chain length (proposals).
+        birl_burn_in: steps discarded before the posterior mean is taken.
+        birl_delta: reward grid step and proposal size.
+        birl_r_max: rewards lie in ``[-r_max, r_max]``.
+        birl_alpha: the expert confidence Bayesian IRL assumes.
+        birl_prior_scale: Laplace prior scale (None: flat).
+        threshold: the agreement whose first crossing (by the mean) is reported.
+        level: coverage of the interval around each mean (Student t over repetitions).
+        dpi: resolution of the PNG.
+    """
+
+    size: int = 10
+    n_objects: int = 4
+    rewards: tuple[float, ...] = (1.0, 2.0, -1.0, -2.0)
+    discounts: tuple[float, ...] = (0.9, 0.8, 0.7, 0.6)
+    moves: int = 4
+    sample_sizes: tuple[int, ...] = (5, 10, 20, 50, 100, 200, 400)
+    n_repetitions: int = 10
+    seed: int = 0
+    expert: str = "greedy"
+    expert_eta: float = 5.0
+    expert_ties: str = "random"
+    methods: tuple[str, ...] = METHODS
+    modular_reward_bound: float = 1000.0
+    modular_free_starts: int = 4
+    modular_fixed_starts: int = 1
+    birl_gamma: float = 0.9
+    birl_steps: int = 20_000
+    birl_burn_in: int = 5_000
+    birl_delta: float = 0.1
+    birl_r_max: float = 1.0
+    birl_alpha: float = 20.0
+    birl_prior_scale: float | None = 1.0
+    threshold: float = 0.95
+    level: float = 0.95
+    dpi: int = 120
+
+    def __post_init__(self) -> None:
+        self.rewards = tuple(float(r) for r in self.rewards)
+        self.discounts = tuple(float(g) for g in self.discounts)
+        self.sample_sizes = tuple(int(n) for n in self.sample_sizes)
+        self.methods = tuple(self.methods)
+        if len(self.rewards) != len(self.discounts) or not self.rewards:
+            raise ValueError(
+                f"Config: need one discount per reward, got {len(self.rewards)} rewards and "
+                f"{len(self.discounts)} discounts"
+            )
+        if not all(0.0 <= g <= 1.0 for g in self.discounts):
+            raise ValueError(f"Config: discounts must lie in [0, 1], got {self.discounts}")
+        if self.n_modules * self.n_objects > self.size**2:
+            raise ValueError(
+                f"Config: {self.n_modules} x {self.n_objects} objects do not fit on a "
+                f"{self.size}x{self.size} grid"
+            )
+        if not self.sample_sizes or min(self.sample_sizes) < 1:
+            raise ValueError(f"Config: sample sizes must be >= 1, got {self.sample_sizes}")
+        if len(set(self.sample_sizes)) != len(self.sample_sizes):
+            raise ValueError(f"Config: sample sizes repeat: {self.sample_sizes}")
+        if self.n_repetitions < 1:
+            raise ValueError(f"Config: n_repetitions must be >= 1, got {self.n_repetitions}")
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown or not self.methods:
+            raise ValueError(f"Config: unknown method(s) {unknown}; choose from {METHODS}")
+        if self.expert not in EXPERT_POLICIES:
+            raise ValueError(f"Config: expert must be one of {EXPERT_POLICIES}, got {self.expert}")
+        if self.expert_ties not in EXPERT_TIES:
+            raise ValueError(
+                f"Config: expert_ties must be one of {EXPERT_TIES}, got {self.expert_ties}"
+            )
+        if not self.expert_eta > 0:
+            raise ValueError(f"Config: expert_eta must be positive, got {self.expert_eta}")
+        if not self.modular_reward_bound > 0:
+            raise ValueError(
+                f"Config: modular_reward_bound must be positive, got {self.modular_reward_bound}"
+            )
+        if self.modular_free_starts < 1 or self.modular_fixed_starts < 1:
+            raise ValueError("Config: the L-BFGS start counts must be >= 1")
+        if not 0.0 <= self.birl_gamma < 1.0:
+            raise ValueError(f"Config: birl_gamma must lie in [0, 1), got {self.birl_gamma}")
+        if not 0 <= self.birl_burn_in < self.birl_steps:
+            raise ValueError(
+                f"Config: need 0 <= birl_burn_in < birl_steps, got {self.birl_burn_in}, "
+                f"{self.birl_steps}"
+            )
+        if not 0.0 < self.threshold <= 1.0 or not 0.0 < self.level < 1.0:
+            raise ValueError("Config: threshold must lie in (0, 1] and level in (0, 1)")
+
+    @property
+    def n_modules(self) -> int:
+        return len(self.rewards)
+
+    @property
+    def n_states(self) -> int:
+        return self.size * self.size
+
+
+# ----- the pieces: layout, expert, learners --------------------------------------------------
+
+
+def derived_seed(*keys: int) -> int:
+    """A 32-bit seed determined by ``keys`` (e.g. repetition seed and sample size).
+
+    Keyed by value rather than by position, so adding a sample size does not move the others.
+    """
+    return int(np.random.SeedSequence([int(k) for k in keys]).generate_state(1)[0])
+
+
+def make_layout(config: Config, seed: int) -> GridLayout:
+    """The repetition's random layout: ``n_objects`` objects per module at distinct cells."""
+    return random_layout(config.size, config.n_modules, config.n_objects, seed, config.moves)
+
+
+def truth_model(config: Config, layout: GridLayout) -> tuple[ModularModel, np.ndarray]:
+    """The expert's modular model (eta = ``expert_eta``) and its true ``theta``."""
+    model = ModularModel(tuple(Module(n) for n in layout.module_names), eta=config.expert_eta)
+    return model, model.pack(config.rewards, config.discounts)
+
+
+def expert_samples(config: Config, layout: GridLayout, n_samples: int, seed: int) -> Demonstrations:
+    """``n_samples`` expert state-action pairs at states drawn uniformly with replacement.
+
+    Greedy expert: an optimal action of the true modular Q (eq. 2.1, 2.2); ties broken uniformly
+    at random (``expert_ties="random"``) or to the lowest index. Softmax expert: an action
+    sampled from eq. 2.3 with ``expert_eta``. ``groups["state"]`` holds the state ids.
+    """
+    if n_samples < 1:
+        raise ValueError(f"the number of samples must be >= 1, got {n_samples}")
+    rng = np.random.default_rng(seed)
+    states = rng.integers(0, layout.n_states, size=int(n_samples))
+    features = grid_features(layout, states)
+    model, theta = truth_model(config, layout)
+    if config.expert == "softmax":
+        p = model.policy(theta, features)
+        u = rng.random(states.size)
+        actions = np.minimum((p.cumsum(axis=1) < u[:, None]).sum(axis=1), p.shape[1] - 1)
+    elif config.expert_ties == "lowest":
+        actions = greedy_actions(model.q_values(theta, features))
+    else:
+        best = best_action_sets(model.q_values(theta, features))
+        # uniform among the optimal actions: argmax of random keys on the optimal set
+        actions = np.where(best, rng.random(best.shape), -1.0).argmax(axis=1)
+    return Demonstrations(features, actions.astype(np.int64), {"state": states})
+
+
+def modular_model(config: Config, layout: GridLayout, free_discounts: bool) -> ModularModel:
+    """The learner: eta = 1, rewards in ``[-b, b]``, discounts fixed at the truth or free."""
+    bound = (-config.modular_reward_bound, config.modular_reward_bound)
+    modules = tuple(
+        Module(name, reward_bounds=bound, fixed_discount=None if free_discounts else gamma)
+        for name, gamma in zip(layout.module_names, config.discounts, strict=True)
+    )
+    return ModularModel(modules)
+
+
+def fit_modular(
+    config: Config,
+    layout: GridLayout,
+    demos: Demonstrations,
+    free_discounts: bool,
+    seed: int = 0,
+) -> dict:
+    """Fit modular IRL (eq. 2.5, L-BFGS) and return its Q on all states plus timings.
+
+    Returns:
+        ``{"q": [S, A], "params": dict, "compile_time_s", "fit_time_s", "wall_time_s"}``.
+    """
+    start = time.perf_counter()
+    model = modular_model(config, layout, free_discounts)
+    objective = Objective(model, demos)
+    centre = model.bounds.mean(axis=1)
+    objective.value_and_grad(centre)  # compile the gradient and the batch function once
+    objective.batch(centre[None])
+    compiled = time.perf_counter()
+    starts = config.modular_free_starts if free_discounts else config.modular_fixed_starts
+    result = fit(model, demos, method="lbfgs", objective=objective, random_state=seed,
+                 n_starts=starts)
+    q = model.q_values(result.params, grid_features(layout))
+    end = time.perf_counter()
+    return {
+        "q": q,
+        "params": result.parameters,
+        "compile_time_s": compiled - start,
+        "fit_time_s": end - compiled,
+        "wall_time_s": end - start,
+    }
+
+
+def birl_mdp(config: Config) -> TabularMDP:
+    """Bayesian IRL's MDP: the gridworld's dynamics, discount ``birl_gamma`` (reward ignored)."""
+    return gridworld_mdp(config.size, config.moves, gamma=config.birl_gamma)
+
+
+def fit_birl(config: Config, mdp: TabularMDP, demos: Demonstrations, seed: int) -> dict:
+    """Run PolicyWalk on the samples; Q of the posterior-mean reward's optimal policy.
+
+    Returns:
+        ``{"q": [S, A], "acceptance_rate", "wall_time_s", ...}``.
+    """
+    start = time.perf_counter()
+    birl = BayesianIRL(
+        n_steps=config.birl_steps,
+        burn_in=config.birl_burn_in,
+        delta=config.birl_delta,
+        r_max=config.birl_r_max,
+        alpha=config.birl_alpha,
+        prior_scale=config.birl_prior_scale,
+        random_state=seed,
+    ).fit(mdp, demos.groups["state"], demos.actions)
+    q = birl.q_values_("mean")
+    wall = time.perf_counter() - start
+    return {
+        "q": q,
+        "acceptance_rate": float(birl.acceptance_rate_),
+        "n_policy_solves": int(birl.result_.n_policy_solves),
+        "chain_time_s": float(birl.result_.wall_time),
+        "compile_time_s": 0.0,
+        "fit_time_s": wall,
+        "wall_time_s": wall,
+    }
+
+
+# ----- summaries -------------------------------------------------------------------------------
+
+
+def mean_interval(values, level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and Student-t interval ``mean ± t_{(1+level)/2, n-1} s / sqrt(n)``, clipped to [0, 1].
+
+    A single value gives the degenerate interval ``(mean, mean)``.
+    """
+    x = np.asarray(values, dtype=np.float64)
+    if x.ndim != 1 or x.size == 0:
+        raise ValueError(f"need a non-empty 1-D array of values, got shape {x.shape}")
+    mean = float(x.mean())
+    if x.size == 1:
+        return mean, mean, mean
+    half = float(student_t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+    return mean, max(mean - half, 0.0), min(mean + half, 1.0)
+
+
+def first_reaching(sizes, means, threshold: float) -> int | None:
+    """The smallest sample size whose mean agreement is ``>= threshold`` (None if none is)."""
+    hits = [int(n) for n, m in sorted(zip(sizes, means, strict=True)) if m >= threshold - 1e-12]
+    return hits[0] if hits else None
+
+
+def summarize(config: Config, records: list[dict]) -> list[dict]:
+    """One row per method and sample size (:data:`CSV_COLUMNS`) from the per-fit records."""
+    rows = []
+    for method in config.methods:
+        for n in config.sample_sizes:
+            rec = [r for r in records if r["method"] == method and r["n_samples"] == n]
+            if not rec:
+                continue
+            agree = np.array([r["agreement"] for r in rec])
+            mean, lo, hi = mean_interval(agree, config.level)
+            rows.append({
+                "method": method,
+                "n_samples": n,
+                "mean_agreement": mean,
+                "ci_low": lo,
+                "ci_high": hi,
+                "std_agreement": float(agree.std(ddof=1)) if agree.size > 1 else 0.0,
+                "min_agreement": float(agree.min()),
+                "n_repetitions": int(agree.size),
+                "mean_distinct_states": float(np.mean([r["distinct_states"] for r in rec])),
+                "mean_wall_time_s": float(np.mean([r["wall_time_s"] for r in rec])),
+                "mean_compile_time_s": float(np.mean([r["compile_time_s"] for r in rec])),
+                "mean_fit_time_s": float(np.mean([r["fit_time_s"] for r in rec])),
+            })
+    return rows
+
+
+def reach_sizes(config: Config, rows: list[dict]) -> dict[str, int | None]:
+    """Per method, the first sample size whose mean agreement reaches ``config.threshold``."""
+    out = {}
+    for method in config.methods:
+        mine = [r for r in rows if r["method"] == method]
+        out[method] = first_reaching(
+            [r["n_samples"] for r in mine], [r["mean_agreement"] for r in mine], config.threshold
+        )
+    return out
+
+
+def plot(config: Config, rows: list[dict], path: Path) -> Path:
+    """Policy agreement against the number of samples (log x), mean and interval per method."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.4))
+    FigureCanvasAgg(fig)  # Agg without touching pyplot's global backend
+    ax = fig.subplots()
+    styles = {"modular_fixed": ("C0", "o"), "modular_free": ("C2", "s"), "birl": ("C3", "^")}
+    for method in config.methods:
+        mine = sorted((r for r in rows if r["method"] == method), key=lambda r: r["n_samples"])
+        if not mine:
+            continue
+        n = np.array([r["n_samples"] for r in mine])
+        color, marker = styles[method]
+        ax.plot(n, [r["mean_agreement"] for r in mine], marker=marker, color=color,
+                label=METHOD_LABELS[method])
+        ax.fill_between(n, [r["ci_low"] for r in mine], [r["ci_high"] for r in mine],
+                        color=color, alpha=0.2, linewidth=0)
+    ax.axhline(config.threshold, color="0.5", linestyle="--", linewidth=0.8)
+    ax.set_xscale("log")
+    ax.set_xticks(list(config.sample_sizes))
+    ax.set_xticklabels([str(n) for n in config.sample_sizes])
+    ax.minorticks_off()
+    ax.set_ylim(0.0, 1.02)
+    ax.set_xlabel("number of expert samples (state-action pairs, drawn with replacement)")
+    ax.set_ylabel("policy agreement (all states)")
+    ax.set_title(
+        f"Figure 4.2: {config.size}x{config.size} grid, {config.n_modules} modules x "
+        f"{config.n_objects} objects; mean and {config.level:.0%} interval over "
+        f"{config.n_repetitions} layouts",
+        fontsize=9,
+    )
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=config.dpi)
+    return path
+
+
+def _markdown(config: Config, rows: list[dict], reach: dict, wall: float) -> str:
+    table = markdown_table(
+        [
+            [METHOD_LABELS[r["method"]], str(r["n_samples"]), f"{r['mean_agreement']:.3f}",
+             f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}]", f"{r['mean_wall_time_s']:.2f}"]
+            for r in rows
+        ],
+        ["method", "samples", "mean agreement", f"{config.level:.0%} interval", "s per fit"],
+    )
+    reached = ", ".join(
+        f"{METHOD_LABELS[m]}: {'never' if n is None else n}" for m, n in reach.items()
+    )
+    return (
+        f"# Figure 4.2: modular IRL vs Bayesian IRL, policy agreement\n\n{table}\n\n"
+        f"First sample size with mean agreement >= {config.threshold:.2f}: {reached}.\n\n"
+        f"Total wall time {wall:.1f} s.\n"
+    )
+
+
+# ----- the experiment -------------------------------------------------------------------------
+
+
+def run(config: Config | None, out: Path | str, progress: bool = True) -> dict:
+    """Run the Figure 4.2 reproduction and write ``figure-4.2.{png,csv,json,md}`` into ``out``.
+
+    Args:
+        config: the settings (None: the defaults).
+        out: output folder (created).
+        progress: show a rich progress bar.
+
+    Returns:
+        The JSON content: ``config``, ``summary`` (rows of :data:`CSV_COLUMNS`), ``reach``
+        (first size reaching ``threshold`` per method), ``records`` (every fit), ``wall_time_s``
+        and ``files``.
+    """
+    config = config or Config()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    mdp = birl_mdp(config) if "birl" in config.methods else None
+    records: list[dict] = []
+    rep_seeds = spawn_seeds(config.seed, config.n_repetitions)
+    total = config.n_repetitions * len(config.sample_sizes) * len(config.methods)
+    with _common.progress(total, "Figure 4.2", progress) as advance:
+        for rep, rep_seed in enumerate(rep_seeds):
+            layout_seed = derived_seed(rep_seed, 0)
+            layout = make_layout(config, layout_seed)
+            model, theta = truth_model(config, layout)
+            q_true = true_q(layout, model, theta)
+            for n in config.sample_sizes:
+                demos = expert_samples(config, layout, n, derived_seed(rep_seed, 1, n))
+                distinct = int(np.unique(demos.groups["state"]).size)
+                for method in config.methods:
+                    advance(0, description=f"{METHOD_LABELS[method]}, n={n}, "
+                                           f"layout {rep + 1}/{config.n_repetitions}")
+                    fit_seed = derived_seed(rep_seed, 2, n)
+                    if method == "birl":
+                        res = fit_birl(config, mdp, demos, fit_seed)
+                    else:
+                        res = fit_modular(config, layout, demos, method == "modular_free",
+                                          fit_seed)
+                    q = res.pop("q")
+                    records.append({
+                        "method": method,
+                        "repetition": rep,
+                        "layout_seed": layout_seed,
+                        "n_samples": n,
+                        "distinct_states": distinct,
+                        "agreement": policy_agreement(q_true, q),
+                        **res,
+                    })
+                    advance()
+    rows = summarize(config, records)
+    reach = reach_sizes(config, rows)
+    wall = time.perf_counter() - start
+    files = {
+        "png": str(plot(config, rows, out / f"{STEM}.png")),
+        "csv": str(write_csv(out / f"{STEM}.csv", rows, CSV_COLUMNS)),
+        "json": str(out / f"{STEM}.json"),
+        "md": str(out / f"{STEM}.md"),
+    }
+    (out / f"{STEM}.md").write_text(_markdown(config, rows, reach, wall))
+    result = {
+        "experiment": "figure-4.2",
+        "config": asdict(config),
+        "methods": {m: METHOD_LABELS[m] for m in config.methods},
+        "summary": rows,
+        "reach": {"threshold": config.threshold, "first_size": reach},
+        "records": records,
+        "wall_time_s": wall,
+        "files": files,
+    }
+    write_json(out / f"{STEM}.json", result)
+    return result
