@@ -93,13 +93,15 @@ def reproduce_figure_4_1(
 def reproduce_figure_4_2(
     out: Out = Path("results/figure-4.2"),
     repetitions: Annotated[int, typer.Option(help="Seeded repetitions per sample size.")] = 10,
+    quick: Annotated[bool, typer.Option(help="2 repetitions, sizes 10, 100, 400.")] = False,
     seed: Seed = 0,
     quiet: Quiet = False,
 ) -> None:
     """Thesis Figure 4.2: modular IRL against Bayesian IRL, policy agreement vs samples."""
     from pmirl.experiments import figure_4_2
 
-    config = figure_4_2.Config(n_repetitions=repetitions, seed=seed)
+    fields = {"n_repetitions": 2, "sample_sizes": (10, 100, 400)} if quick else {}
+    config = figure_4_2.Config(**{"n_repetitions": repetitions, "seed": seed, **fields})
     _done(figure_4_2.run(config, out, progress=not quiet), out)
 
 

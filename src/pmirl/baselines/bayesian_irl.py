@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pmirl._threads import single_threaded_blas
 from pmirl.mdp import TabularMDP, greedy_policy, policy_iteration
 
 
@@ -223,6 +224,7 @@ class _WarmSolver:
         raise RuntimeError("policy iteration did not converge in 10000 iterations")
 
 
+@single_threaded_blas
 def policy_walk(
     mdp: TabularMDP,
     states: np.ndarray,

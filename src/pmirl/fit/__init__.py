@@ -6,6 +6,7 @@ optimizer and optionally attaches likelihood-based intervals.
 
 from __future__ import annotations
 
+from pmirl._threads import single_threaded_blas
 from pmirl.features import Demonstrations
 from pmirl.fit.cmaes import fit_cmaes
 from pmirl.fit.intervals import hessian_intervals, profile_intervals, profile_likelihood
@@ -18,6 +19,7 @@ METHODS = ("cmaes", "lbfgs")
 INTERVAL_METHODS = ("profile", "hessian")
 
 
+@single_threaded_blas
 def fit(
     model: ModularModel,
     demos: Demonstrations,
