@@ -1,0 +1,474 @@
+"""Thesis Figure 4.7: weights and discounts per subject in task 4, within and between subjects.
+
+Every trial of the task is fitted on its own (about 100 decisions each) with the navigation
+model (:func:`pmirl.navigation_fit.navigation_model`: target, obstacle, path; eta estimated
+through scaled rewards with ``eta_max`` = 1000, since on ~100 decisions eta often exceeds 100;
+discounts in the thesis's [0.1, 0.9] by default; multi-start L-BFGS). Per subject the figure
+shows, for each module, the mean over trials of the weight (normalised reward, ``|w|`` summing
+to 1; left panel) and of the discount (right panel), with the 95% Student-t interval of the
+mean over trials (*within-subject consistency*: the thesis's error bars), the per-trial
+estimates as dots, and the subject's own fit on all of its trials of the task as a black
+diamond (with a Wald/delta-method interval, :func:`pmirl.experiments.recovery.derived_intervals`,
+in the CSV and JSON).
+
+*Between-subject comparison*, per parameter: the Kruskal-Wallis test across subjects of the
+per-trial estimates (primary: the per-trial estimates are bounded and skewed, e.g. piled at a
+discount bound), the one-way ANOVA for comparison, and the spread (standard deviation and
+range) of the subject means.
+
+Fits are counted honestly: trials with fewer than ``min_decisions`` decisions are skipped,
+fits that did not converge, and fits with parameters at a bound (a reward at ``+-eta_max``:
+eta saturated, near-deterministic choices; a discount at a bound) are counted in the summary.
+They are kept in the means (set ``exclude_at_bounds`` to leave out trials with a reward at its
+bound).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import f_oneway, kruskal
+from scipy.stats import t as student_t
+
+from pmirl.data.io import read_trials
+from pmirl.data.trial import Trial
+from pmirl.domains.navigation import NavigationConfig, decisions
+from pmirl.experiments import _common
+from pmirl.experiments._common import fmt, markdown_table, spawn_seeds, write_csv, write_json
+from pmirl.experiments.recovery import DISCOUNTS, WEIGHTS, derived_intervals
+from pmirl.fit import METHODS
+from pmirl.navigation_fit import (
+    MODULE_NAMES,
+    THESIS_DISCOUNT_BOUNDS,
+    WeightedObjective,
+    fit_decisions,
+    navigation_model,
+)
+
+STEM = "figure-4.7"
+PARAMETERS = WEIGHTS + DISCOUNTS
+TRIAL_COLUMNS = ("subject", "trial", "n_decisions", *PARAMETERS, "eta", "log_likelihood",
+                 "converged", "reward_at_bound", "at_bounds")
+SUMMARY_COLUMNS = ("subject", "parameter", "n_trials", "mean", "sd", "low", "high", "median",
+                   "min", "max", "subject_fit", "subject_fit_low", "subject_fit_high")
+BETWEEN_COLUMNS = ("parameter", "n_subjects", "kruskal_h", "kruskal_p", "anova_f", "anova_p",
+                   "sd_of_subject_means", "range_of_subject_means")
+
+
+@dataclass
+class Config:
+    """Settings of the Figure 4.7 reproduction (module docstring).
+
+    Attributes:
+        data: the data folder (:func:`pmirl.data.io.read_trials`); required unless trials are
+            passed to :func:`run`.
+        task: the task (the thesis: 4, all modules active).
+        subjects: subjects to include (None: all).
+        eta_max: bound of the scaled rewards (eta on the normalised scale up to this per module).
+        discount_bounds: bounds of the discounts (default the thesis's [0.1, 0.9]).
+        method / n_starts / seed: optimizer (L-BFGS starts) and the seed of the per-fit seeds.
+        level: coverage of the intervals over trials.
+        min_decisions: trials with fewer decisions are not fitted (counted).
+        exclude_at_bounds: leave trials with a reward at its bound out of the means.
+        subject_fits: also fit each subject on all its trials of the task.
+        navigation: how trajectories become decisions.
+        drop_first / drop_last: samples cut from each trial (None: the format's default).
+        dpi: PNG resolution.
+    """
+
+    data: str | Path | None = None
+    task: int = 4
+    subjects: tuple[str, ...] | None = None
+    eta_max: float = 1000.0
+    discount_bounds: tuple[float, float] = THESIS_DISCOUNT_BOUNDS
+    method: str = "lbfgs"
+    n_starts: int = 8
+    seed: int = 0
+    level: float = 0.95
+    min_decisions: int = 20
+    exclude_at_bounds: bool = False
+    subject_fits: bool = True
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    drop_first: int | None = None
+    drop_last: int | None = None
+    dpi: int = 120
+
+    def __post_init__(self) -> None:
+        self.task = int(self.task)
+        if self.subjects is not None:
+            self.subjects = tuple(str(s) for s in self.subjects)
+            if not self.subjects:
+                raise ValueError("Config: subjects is empty (None selects every subject)")
+        if self.method not in METHODS:
+            raise ValueError(f"Config: method must be one of {METHODS}, got {self.method!r}")
+        if not self.eta_max > 0:
+            raise ValueError(f"Config: eta_max must be positive, got {self.eta_max}")
+        self.discount_bounds = tuple(float(b) for b in self.discount_bounds)
+        if not 0.0 <= self.discount_bounds[0] < self.discount_bounds[1] <= 1.0:
+            raise ValueError(f"Config: bad discount_bounds {self.discount_bounds}")
+        if not 0.0 < self.level < 1.0:
+            raise ValueError(f"Config: level must lie in (0, 1), got {self.level}")
+        if self.n_starts < 1 or self.min_decisions < 1:
+            raise ValueError("Config: n_starts and min_decisions must be >= 1")
+
+
+# ----- statistics ------------------------------------------------------------------------------
+
+
+def mean_interval(values, level: float = 0.95) -> tuple[float, float, float, float]:
+    """Mean, standard deviation and Student-t interval of the mean (NaN interval for n < 2)."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 0:
+        raise ValueError("mean_interval needs at least one value")
+    mean = float(v.mean())
+    if v.size < 2:
+        return mean, float("nan"), float("nan"), float("nan")
+    sd = float(v.std(ddof=1))
+    half = float(student_t.ppf(0.5 + level / 2, v.size - 1)) * sd / np.sqrt(v.size)
+    return mean, sd, mean - half, mean + half
+
+
+def between_subjects(groups: dict[str, np.ndarray]) -> dict:
+    """Kruskal-Wallis and one-way ANOVA across subjects, and the spread of subject means.
+
+    Subjects with fewer than 2 values are left out of the tests; tests need 2 subjects.
+    """
+    usable = {s: np.asarray(v, float) for s, v in groups.items() if len(v) >= 2}
+    means = np.array([np.mean(v) for v in groups.values() if len(v)], dtype=float)
+    out = {
+        "n_subjects": len(usable),
+        "kruskal_h": None, "kruskal_p": None, "anova_f": None, "anova_p": None,
+        "sd_of_subject_means": float(means.std(ddof=1)) if means.size > 1 else None,
+        "range_of_subject_means": float(np.ptp(means)) if means.size else None,
+    }
+    if len(usable) >= 2:
+        values = list(usable.values())
+        pooled = np.concatenate(values)
+        if np.ptp(pooled) > 0:
+            h = kruskal(*values)
+            out["kruskal_h"], out["kruskal_p"] = float(h.statistic), float(h.pvalue)
+        if all(np.ptp(v) > 0 for v in values) or np.ptp(pooled) > 0:
+            f = f_oneway(*values)
+            if np.isfinite(f.statistic):
+                out["anova_f"], out["anova_p"] = float(f.statistic), float(f.pvalue)
+    return out
+
+
+# ----- fits ------------------------------------------------------------------------------------
+
+
+def _model(config: Config):
+    return navigation_model(estimate_eta=True, eta_max=config.eta_max,
+                            discount_bounds=config.discount_bounds)
+
+
+def _options(config: Config) -> dict:
+    return {"n_starts": config.n_starts} if config.method == "lbfgs" else {}
+
+
+def fit_trial(data, config: Config, seed: int) -> dict:
+    """One trial's fit: weights, discounts, eta, log likelihood and the bounds hit."""
+    model = _model(config)
+    result = fit_decisions(data, model, method=config.method, random_state=seed,
+                           **_options(config))
+    weights, discounts = result.normalized_rewards, result.discounts
+    at = result.at_bounds()
+    row = {f"{m}.weight": float(weights[k]) for k, m in enumerate(MODULE_NAMES)}
+    row.update({f"{m}.discount": float(discounts[k]) for k, m in enumerate(MODULE_NAMES)})
+    finite = np.isfinite(result.log_likelihood) and np.isfinite(result.params).all()
+    row.update({
+        "n_decisions": result.n_decisions,
+        "eta": result.eta,
+        "log_likelihood": result.log_likelihood,
+        "converged": bool(result.converged and finite),
+        "reward_at_bound": any(n.endswith(".reward") for n in at),
+        "at_bounds": ";".join(at),
+    })
+    return row
+
+
+def fit_subject(data, config: Config, seed: int) -> dict:
+    """A subject's fit on all its decisions of the task, with delta-method intervals."""
+    model = _model(config)
+    result = fit_decisions(data, model, method=config.method, random_state=seed,
+                           **_options(config))
+    objective = WeightedObjective(model, data.demos)
+    _, gradient = objective.value_and_grad(result.params)
+    intervals = derived_intervals(model, result.params, objective.hessian(result.params),
+                                  config.level, gradient=gradient, at_bounds=result.at_bounds())
+    return {"n_decisions": result.n_decisions, "log_likelihood": result.log_likelihood,
+            "at_bounds": result.at_bounds(), "converged": result.converged,
+            "intervals": intervals}
+
+
+def summarize(trial_rows: list[dict], subject_fits: dict, config: Config) -> list[dict]:
+    """Per subject and parameter: mean, sd, t-interval, median, range, the subject's own fit."""
+    out = []
+    for subject in _subjects(trial_rows):
+        mine = [r for r in trial_rows if r["subject"] == subject and _kept(r, config)]
+        if not mine:
+            continue
+        for parameter in PARAMETERS:
+            v = np.array([r[parameter] for r in mine], dtype=float)
+            mean, sd, lo, hi = mean_interval(v, config.level)
+            fit = subject_fits.get(subject, {}).get("intervals", {}).get(parameter, {})
+            out.append({
+                "subject": subject, "parameter": parameter, "n_trials": int(v.size),
+                "mean": mean, "sd": sd, "low": lo, "high": hi, "median": float(np.median(v)),
+                "min": float(v.min()), "max": float(v.max()),
+                "subject_fit": fit.get("estimate"), "subject_fit_low": fit.get("low"),
+                "subject_fit_high": fit.get("high"),
+            })
+    return out
+
+
+def _kept(row: dict, config: Config) -> bool:
+    return row["converged"] and not (config.exclude_at_bounds and row["reward_at_bound"])
+
+
+def _natural(subject: str) -> tuple:
+    return (0, int(subject), "") if subject.isdigit() else (1, 0, subject)
+
+
+def _subjects(rows: list[dict]) -> list[str]:
+    return sorted({r["subject"] for r in rows}, key=_natural)
+
+
+# ----- plot ------------------------------------------------------------------------------------
+
+
+def make_figure(summary: list[dict], trial_rows: list[dict], config: Config):
+    """The two-panel figure: bars (one per module per subject) with intervals, per-trial dots
+    and the subjects' own fits; returns the matplotlib Figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    subjects = _subjects(summary) if summary else []
+    fig = Figure(figsize=(12, 4.8))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    width = 0.8 / max(len(subjects), 1)
+    rng = np.random.default_rng(0)  # jitter of the dots only
+    for ax, names, title in ((axes[0], WEIGHTS, "weights (normalised rewards)"),
+                             (axes[1], DISCOUNTS, "discounts")):
+        for s_index, subject in enumerate(subjects):
+            rows = {r["parameter"]: r for r in summary if r["subject"] == subject}
+            x = np.arange(len(names)) + (s_index - (len(subjects) - 1) / 2) * width
+            mean = np.array([rows[p]["mean"] for p in names])
+            lo = np.array([rows[p]["low"] for p in names])
+            hi = np.array([rows[p]["high"] for p in names])
+            err = np.vstack([np.nan_to_num(mean - lo), np.nan_to_num(hi - mean)])
+            n = rows[names[0]]["n_trials"]
+            ax.bar(x, mean, width=width * 0.92, color=f"C{s_index}", alpha=0.75,
+                   yerr=err, capsize=3, error_kw={"lw": 1.0},
+                   label=f"subject {subject} ({n} trials)")
+            for k, p in enumerate(names):
+                v = [r[p] for r in trial_rows if r["subject"] == subject and _kept(r, config)]
+                ax.plot(x[k] + rng.uniform(-0.25, 0.25, len(v)) * width, v, ".",
+                        color="0.2", ms=3, alpha=0.6)
+                fit = rows[p]["subject_fit"]
+                if fit is not None:
+                    ax.plot(x[k], fit, "D", color="k", ms=4)
+        ax.set_xticks(np.arange(len(names)))
+        ax.set_xticklabels([n.split(".")[0] for n in names])
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, axis="y", alpha=0.3)
+        if names is DISCOUNTS:
+            ax.set_ylim(0.0, 1.0)
+            for bound in config.discount_bounds:
+                if 0.0 < bound < 1.0:
+                    ax.axhline(bound, color="0.5", lw=0.8, ls=":")
+        else:
+            shown = [r[k] for r in summary if r["parameter"] in names
+                     for k in ("low", "high", "min", "max")]
+            shown = [v for v in shown if v is not None and np.isfinite(v)] or [0.0, 1.0]
+            ax.set_ylim(max(-1.0, min(min(shown), 0.0) - 0.08),
+                        min(1.0, max(max(shown), 0.0) + 0.08))
+    axes[0].set_ylabel("mean over trials")
+    axes[1].legend(fontsize=8, loc="upper left")
+    fig.suptitle(
+        f"Figure 4.7: task {config.task}, per-trial fits; bars: mean over trials with "
+        f"{config.level:.0%} t-interval; dots: trials; diamonds: subject's fit on all its trials",
+        fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot(summary: list[dict], trial_rows: list[dict], config: Config, path: Path) -> Path:
+    """Write :func:`make_figure` as a PNG."""
+    path = Path(path)
+    make_figure(summary, trial_rows, config).savefig(path, dpi=config.dpi)
+    return path
+
+
+# ----- the experiment --------------------------------------------------------------------------
+
+
+def load_trials(config: Config) -> list[Trial]:
+    """The trials of ``config.data`` for the task and subjects."""
+    if config.data is None:
+        raise ValueError("Config.data is not set: give the data folder (or pass trials to run)")
+    trials, _ = read_trials(config.data, subjects=config.subjects, tasks=[config.task],
+                            drop_first=config.drop_first, drop_last=config.drop_last)
+    return trials
+
+
+def _counts(trial_rows: list[dict], skipped: list[dict]) -> dict:
+    bounds: dict[str, int] = {}
+    for r in trial_rows:
+        for name in filter(None, r["at_bounds"].split(";")):
+            bounds[name] = bounds.get(name, 0) + 1
+    return {
+        "n_trials": len(trial_rows) + len(skipped),
+        "n_fitted": len(trial_rows),
+        "n_skipped": len(skipped),
+        "n_not_converged": int(sum(not r["converged"] for r in trial_rows)),
+        "n_reward_at_bound": int(sum(r["reward_at_bound"] for r in trial_rows)),
+        "n_any_at_bound": int(sum(bool(r["at_bounds"]) for r in trial_rows)),
+        "at_bounds": bounds,
+    }
+
+
+def _markdown(config: Config, summary: list[dict], between: list[dict], counts: dict,
+              wall: float) -> str:
+    rows = []
+    for subject in _subjects(summary):
+        mine = {r["parameter"]: r for r in summary if r["subject"] == subject}
+        cells = [subject, str(mine[PARAMETERS[0]]["n_trials"])]
+        for p in PARAMETERS:
+            r = mine[p]
+            cells.append(f"{fmt(r['mean'], 3)} [{fmt(r['low'], 3)}, {fmt(r['high'], 3)}]")
+        rows.append(cells)
+    table = markdown_table(rows, ["subject", "trials"] + list(PARAMETERS))
+    fits = []
+    for subject in _subjects(summary):
+        mine = {r["parameter"]: r for r in summary if r["subject"] == subject}
+        if mine[PARAMETERS[0]]["subject_fit"] is None:
+            continue
+        fits.append([subject] + [
+            f"{fmt(mine[p]['subject_fit'], 3)} [{fmt(mine[p]['subject_fit_low'], 3)}, "
+            f"{fmt(mine[p]['subject_fit_high'], 3)}]" for p in PARAMETERS])
+    fit_table = markdown_table(fits, ["subject"] + list(PARAMETERS)) if fits else "(not run)"
+    tests = markdown_table(
+        [[b["parameter"], str(b["n_subjects"]), fmt(b["kruskal_h"], 2), fmt(b["kruskal_p"], 4),
+          fmt(b["anova_f"], 2), fmt(b["anova_p"], 4), fmt(b["sd_of_subject_means"], 3),
+          fmt(b["range_of_subject_means"], 3)] for b in between],
+        ["parameter", "subjects", "Kruskal-Wallis H", "p", "ANOVA F", "p",
+         "sd of subject means", "range of subject means"])
+    bounds = ", ".join(f"{k} x{v}" for k, v in sorted(counts["at_bounds"].items())) or "none"
+    return (
+        f"# Figure 4.7: task {config.task}, weights and discounts per subject\n\n"
+        f"Per-trial fits ({config.method}, eta estimated, eta_max {config.eta_max:g}, "
+        f"discounts in [{config.discount_bounds[0]:g}, {config.discount_bounds[1]:g}]). "
+        f"Mean over trials and {config.level:.0%} Student-t interval of the mean:\n\n"
+        f"{table}\n\n"
+        f"Each subject's fit on all its trials ({config.level:.0%} Wald/delta-method "
+        f"intervals):\n\n{fit_table}\n\n"
+        "Between subjects (per-trial estimates; Kruskal-Wallis primary):\n\n"
+        f"{tests}\n\n"
+        f"Trials: {counts['n_trials']}, fitted {counts['n_fitted']}, skipped (fewer than "
+        f"{config.min_decisions} decisions) {counts['n_skipped']}, not converged "
+        f"{counts['n_not_converged']}, with a reward at its bound (eta saturated) "
+        f"{counts['n_reward_at_bound']}, with any parameter at a bound "
+        f"{counts['n_any_at_bound']}. Parameters at bounds: {bounds}."
+        + (" Trials with a reward at its bound are left out of the means."
+           if config.exclude_at_bounds else "")
+        + f"\n\nWall time {wall:.1f} s.\n"
+    )
+
+
+def run(config: Config | None, out: Path | str, progress: bool = True,
+        trials: list[Trial] | None = None) -> dict:
+    """Fit every trial of the task, summarise per subject, write ``figure-4.7.{png,csv,json,md}``.
+
+    Args:
+        config: the settings (None: defaults; then ``trials`` must be given).
+        out: output folder (created).
+        progress: show a progress bar.
+        trials: trials to use instead of reading ``config.data`` (filtered to the task and
+            subjects).
+
+    Returns:
+        The JSON content: ``config``, ``trials`` (one row per trial fit), ``skipped``,
+        ``summary`` (per subject and parameter), ``between_subjects``, ``subject_fits``,
+        ``counts``, ``wall_time_s`` and ``files``.
+    """
+    config = config or Config()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    trials = load_trials(config) if trials is None else list(trials)
+    trials = [t for t in trials if t.task == config.task
+              and (config.subjects is None or t.subject in config.subjects)]
+    if not trials:
+        raise ValueError(f"no trials of task {config.task}"
+                         + (f" for subjects {config.subjects}" if config.subjects else ""))
+    trials.sort(key=lambda t: (_natural(t.subject), t.trial))
+    subjects = sorted({t.subject for t in trials}, key=_natural)
+    seeds = spawn_seeds(config.seed, len(trials) + len(subjects))
+    trial_rows, skipped = [], []
+    total = len(trials) + (len(subjects) if config.subject_fits else 0)
+    with _common.progress(total, f"Figure 4.7 (task {config.task})", progress) as advance:
+        for trial, seed in zip(trials, seeds, strict=False):
+            key = {"subject": trial.subject, "trial": trial.trial}
+            try:
+                data, _ = decisions([trial], config.navigation)
+            except ValueError as err:
+                skipped.append({**key, "reason": str(err)})
+                advance()
+                continue
+            if len(data) < config.min_decisions:
+                skipped.append({**key, "reason": f"{len(data)} decisions < "
+                                                 f"{config.min_decisions}"})
+                advance()
+                continue
+            trial_rows.append({**key, **fit_trial(data, config, seed)})
+            advance()
+        subject_fits = {}
+        if config.subject_fits:
+            for subject, seed in zip(subjects, seeds[len(trials):], strict=True):
+                mine = [t for t in trials if t.subject == subject]
+                data, _ = decisions(mine, config.navigation)
+                subject_fits[subject] = fit_subject(data, config, seed)
+                advance()
+    if not trial_rows:
+        raise ValueError("no trial could be fitted (all skipped): " + "; ".join(
+            f"{s['subject']}/{s['trial']}: {s['reason']}" for s in skipped))
+    summary = summarize(trial_rows, subject_fits, config)
+    between = []
+    for parameter in PARAMETERS:
+        groups = {s: np.array([r[parameter] for r in trial_rows
+                               if r["subject"] == s and _kept(r, config)])
+                  for s in _subjects(trial_rows)}
+        between.append({"parameter": parameter, **between_subjects(groups)})
+    counts = _counts(trial_rows, skipped)
+    files = {
+        "png": str(plot(summary, trial_rows, config, out / f"{STEM}.png")),
+        "csv": str(write_csv(out / f"{STEM}.csv", summary, SUMMARY_COLUMNS)),
+        "trials_csv": str(write_csv(out / f"{STEM}-trials.csv", trial_rows, TRIAL_COLUMNS)),
+        "between_csv": str(write_csv(out / f"{STEM}-between.csv", between, BETWEEN_COLUMNS)),
+        "json": str(out / f"{STEM}.json"),
+        "md": str(out / f"{STEM}.md"),
+    }
+    wall = time.perf_counter() - start
+    (out / f"{STEM}.md").write_text(_markdown(config, summary, between, counts, wall))
+    result = {
+        "experiment": "figure-4.7",
+        "config": asdict(config),
+        "interval_over_trials": f"Student t, {config.level:.0%}, of the mean over trials",
+        "between_test": "Kruskal-Wallis (primary) and one-way ANOVA of per-trial estimates",
+        "trials": trial_rows,
+        "skipped": skipped,
+        "summary": summary,
+        "between_subjects": between,
+        "subject_fits": subject_fits,
+        "counts": counts,
+        "wall_time_s": wall,
+        "files": files,
+    }
+    write_json(out / f"{STEM}.json", result)
+    return result

@@ -1,0 +1,655 @@
+"""Parameter recovery on synthetic subjects: does the fit find the parameters that made the data?
+
+Synthetic subjects (:class:`pmirl.simulate.SyntheticSubject`) have known normalised rewards
+("weights", absolute values summing to 1), discounts and confidence eta per task, scattered
+around the thesis's Figure 4.4 estimates (:meth:`SyntheticSubject.draw`). Each subject walks
+``n_trials`` fresh scenes per task (:func:`pmirl.simulate.simulate_study`); the navigation model
+(:func:`pmirl.navigation_fit.navigation_model`, eta estimated through scaled rewards,
+``eta_max`` = 1000) is fitted per subject and task (multi-start L-BFGS by default), and the
+recovered weights, discounts and eta are compared with the truth:
+
+- **error**: ``|estimate - truth|`` for weights and discounts; ``|log(estimate / truth)|`` for
+  eta. Reported per task and parameter as the mean absolute error (MAE) and the bias.
+- **coverage**: the share of fits whose 95% interval contains the truth. Intervals are Wald
+  intervals from the observed information ``-H`` (the Hessian of eq. 2.5 at the fit, by
+  autodiff), through the delta method for the derived quantities: the weights
+  ``w = u / sum |u|`` (a smooth map of the scaled rewards ``u`` away from ``u = 0``, Jacobian
+  ``dw_m/du_k = delta_mk / S - u_m sign(u_k) / S**2``), eta ``= sum |u|`` (interval on the log
+  scale) and the discounts directly; clipped to ``[-1, 1]`` and ``[0, 1]``. Directions of the
+  parameter space that the information does not determine (eigenvalues ``<= 1e-10`` times the
+  largest) give an infinite standard error to every quantity that loads on them, i.e. the whole
+  range. Close to 95% coverage means the intervals are honest; far below means they are too
+  narrow (a Wald interval assumes a locally quadratic log likelihood, which a ridge or a bound
+  breaks).
+
+**Identification** (reported, not hidden): the discount of a module whose reward is about zero
+does not change the policy at all (task 1's target and obstacle, task 2's target: flagged
+"not identified (reward ~ 0)"); a module whose discount is near 1 has nearly the same Q for
+every action; and the path module's object is always about ``lookahead_m`` ahead, so its
+distances after the 7 actions span a narrow range in which ``u * gamma ** d`` is nearly
+linear: its reward (and with it eta and every weight) trades off against its discount along a
+ridge of the likelihood. Parameters whose median interval is wider than ``wide_interval``
+are flagged "weak (wide intervals)".
+
+Outputs (``out/``): ``recovery.md`` (the table and notes), ``recovery.csv`` (one row per task
+and parameter), ``recovery-fits.csv`` (one row per fit and parameter), ``recovery.json``
+(everything) and ``recovery.png`` (true against recovered, one panel per parameter).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import norm
+
+from pmirl.domains.navigation import NavigationConfig, decisions
+from pmirl.experiments import _common
+from pmirl.experiments._common import fmt, markdown_table, spawn_seeds, write_csv, write_json
+from pmirl.fit import METHODS
+from pmirl.model import ModularModel
+from pmirl.navigation_fit import (
+    MODULE_NAMES,
+    WeightedObjective,
+    fit_decisions,
+    navigation_model,
+)
+from pmirl.simulate import THESIS_PARAMETERS, simulate_study
+
+STEM = "recovery"
+WEIGHTS = tuple(f"{m}.weight" for m in MODULE_NAMES)
+DISCOUNTS = tuple(f"{m}.discount" for m in MODULE_NAMES)
+PARAMETERS = WEIGHTS + DISCOUNTS + ("eta",)
+"""Reported parameters: the normalised rewards ("weights"), the discounts and eta."""
+
+SUMMARY_COLUMNS = (
+    "task", "parameter", "n_fits", "truth_mean", "estimate_mean", "mae", "bias",
+    "coverage", "median_width", "n_whole_range", "n_at_bound", "identification",
+)
+FIT_COLUMNS = (
+    "subject", "task", "parameter", "truth", "estimate", "error", "low", "high", "width",
+    "covered", "se", "at_bound", "n_decisions", "log_likelihood", "converged",
+)
+
+
+@dataclass
+class Config:
+    """Settings of the recovery study.
+
+    Attributes:
+        tasks: the tasks simulated and fitted (1-4, the thesis's).
+        n_subjects: synthetic subjects (each fitted separately per task).
+        n_trials: trials per subject and task (the thesis: 8).
+        seed: seed of the study (subjects, scenes, walks) and of the fits.
+        reward_jitter / discount_jitter / eta_jitter: between-subject spread around the
+            thesis's Figure 4.4 values (:meth:`pmirl.simulate.SyntheticSubject.draw`).
+        eta_max: bound of eta in the fitted model (its rewards are bounded by +-eta_max); the
+            walkers' eta is 50-120, so the model's default 100 is too small.
+        discount_bounds: bounds of the fitted discounts. Default [0, 1], not the thesis's
+            [0.1, 0.9] (:func:`pmirl.navigation_fit.navigation_model`'s default): the true
+            discounts scatter in [0.05, 0.95] (thesis values 0.1 and 0.9 plus jitter), and a
+            truth outside the bounds could never be covered.
+        method: optimizer, ``"lbfgs"`` (multi-start, default) or ``"cmaes"``.
+        n_starts: L-BFGS starts.
+        level: interval coverage.
+        wide_interval: a parameter whose median interval width exceeds this is flagged weak
+            (weights and discounts; for eta, the width of the log interval).
+        zero_reward: a discount whose module's mean true |weight| is below this is flagged
+            "not identified (reward ~ 0)".
+        navigation: how walks become decisions (the walker and the fit use the same).
+        max_steps: step limit of a simulated trial.
+        dpi: PNG resolution.
+    """
+
+    tasks: tuple[int, ...] = (1, 2, 3, 4)
+    n_subjects: int = 8
+    n_trials: int = 8
+    seed: int = 0
+    reward_jitter: float = 0.05
+    discount_jitter: float = 0.05
+    eta_jitter: float = 0.2
+    eta_max: float = 1000.0
+    discount_bounds: tuple[float, float] = (0.0, 1.0)
+    method: str = "lbfgs"
+    n_starts: int = 8
+    level: float = 0.95
+    wide_interval: float = 0.5
+    zero_reward: float = 0.05
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    max_steps: int = 500
+    dpi: int = 120
+
+    def __post_init__(self) -> None:
+        self.tasks = tuple(int(t) for t in self.tasks)
+        unknown = [t for t in self.tasks if t not in THESIS_PARAMETERS]
+        if not self.tasks or unknown:
+            raise ValueError(
+                f"Config: tasks must be among {sorted(THESIS_PARAMETERS)}, got {self.tasks}"
+            )
+        if len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"Config: tasks repeat: {self.tasks}")
+        if self.n_subjects < 1 or self.n_trials < 1:
+            raise ValueError(
+                f"Config: n_subjects and n_trials must be >= 1, got {self.n_subjects}, "
+                f"{self.n_trials}"
+            )
+        if self.method not in METHODS:
+            raise ValueError(f"Config: method must be one of {METHODS}, got {self.method!r}")
+        self.discount_bounds = tuple(float(b) for b in self.discount_bounds)
+        lo, hi = self.discount_bounds
+        if not 0.0 <= lo < hi <= 1.0:
+            raise ValueError(
+                f"Config: discount_bounds must satisfy 0 <= low < high <= 1, got "
+                f"{self.discount_bounds}"
+            )
+        if not self.eta_max > 0:
+            raise ValueError(f"Config: eta_max must be positive, got {self.eta_max}")
+        if self.n_starts < 1:
+            raise ValueError(f"Config: n_starts must be >= 1, got {self.n_starts}")
+        if not 0.0 < self.level < 1.0:
+            raise ValueError(f"Config: level must lie in (0, 1), got {self.level}")
+
+
+# ----- intervals -------------------------------------------------------------------------------
+
+
+def _index(model: ModularModel, name: str) -> int | None:
+    names = model.parameter_names
+    return names.index(name) if name in names else None
+
+
+def _one_sided(bounds: tuple[float, float], value: float, slope: float, curvature: float,
+               drop: float) -> tuple[float, float]:
+    """Interval of a parameter held at a bound: from the bound inwards until the local
+    quadratic model ``g d - c d**2 / 2`` of the log likelihood (``d`` the distance inwards,
+    ``g`` the slope inwards from ``slope``, ``c = curvature = -H_jj``) has dropped by
+    ``drop``; the whole range if it never does."""
+    lo, hi = bounds
+    inward = 1.0 if abs(value - lo) <= abs(hi - value) else -1.0
+    a, b = 0.5 * curvature, -inward * slope  # drop(d) = b d + a d^2, first d > 0 reaching drop
+    disc = b * b + 4 * a * drop
+    if a == 0:
+        d = drop / b if b > 0 else np.inf
+    elif disc >= 0 and (a > 0 or b > 0):
+        d = (-b + np.sqrt(disc)) / (2 * a)
+    else:
+        d = np.inf
+    reach = float(value + inward * d)
+    if inward > 0:
+        return float(value), float(min(reach, hi))
+    return float(max(reach, lo)), float(value)
+
+
+def derived_intervals(
+    model: ModularModel,
+    theta: np.ndarray,
+    hessian: np.ndarray,
+    level: float = 0.95,
+    gradient: np.ndarray | None = None,
+    at_bounds: tuple[str, ...] | list[str] = (),
+) -> dict[str, dict[str, float]]:
+    """Wald intervals of the weights, discounts and eta by the delta method (module docstring).
+
+    Parameters at a bound (``at_bounds``, e.g. :meth:`FitResult.at_bounds`) are held there:
+    the others' intervals are conditional on them (at a bound the log likelihood is not
+    stationary and its Hessian can be indefinite in that direction), and a discount at a bound
+    gets a one-sided interval from the local quadratic model of the log likelihood along it
+    (``gradient`` and the Hessian's diagonal; the whole range without ``gradient``). A scaled
+    reward at its bound ``+-eta_max`` means the likelihood still rises towards infinite scale
+    (typically a module with discount ~ 1, whose Q is a constant plus a small linear term):
+    the bound, not the data, then sets ``sum |u|``, so the weights and eta get the whole range.
+
+    Args:
+        model: a model with ``estimate_eta=True`` whose free rewards are the scaled rewards ``u``.
+        theta: the fitted parameter vector.
+        hessian: ``[D, D]`` Hessian of the log likelihood (eq. 2.5) at ``theta``.
+        level: coverage.
+        gradient: ``[D]`` gradient of the log likelihood at ``theta`` (for bound parameters).
+        at_bounds: names of the parameters at a bound.
+
+    Returns:
+        ``name -> {"estimate", "low", "high", "se"}`` for ``"<module>.weight"``,
+        ``"<module>.discount"`` and ``"eta"``; ``se`` is ``inf`` where the information does not
+        determine the quantity (the interval is then the whole range) and NaN for a one-sided
+        interval at a bound.
+
+    Raises:
+        ValueError: the model does not estimate eta, or a module's reward is fixed.
+    """
+    if not model.estimate_eta:
+        raise ValueError("derived_intervals needs a model with estimate_eta=True (scaled rewards)")
+    theta = model.check_theta(theta)
+    d = theta.size
+    names = model.parameter_names
+    hessian = np.asarray(hessian, dtype=np.float64)
+    if hessian.shape != (d, d):
+        raise ValueError(f"hessian must have shape {(d, d)}, got {hessian.shape}")
+    unknown = [n for n in at_bounds if n not in names]
+    if unknown:
+        raise ValueError(f"at_bounds names unknown parameters {unknown}; the model has {names}")
+    reward_index = [_index(model, f"{m}.reward") for m in model.module_names]
+    if any(i is None for i in reward_index):
+        raise ValueError("derived_intervals needs every module's reward free")
+    info = -0.5 * (hessian + hessian.T)
+    free = np.array([n not in at_bounds for n in names])
+    sub = info[np.ix_(free, free)]
+    cov = np.zeros((d, d))
+    flat = np.zeros((d, 0))
+    if free.any():
+        eigval, eigvec = np.linalg.eigh(sub)
+        good = eigval > 1e-10 * max(float(np.abs(eigval).max()), 1e-300)
+        cov[np.ix_(free, free)] = (eigvec[:, good] / eigval[good]) @ eigvec[:, good].T
+        flat = np.zeros((d, int((~good).sum())))
+        flat[free] = eigvec[:, ~good]
+    z = float(norm.ppf(0.5 + level / 2))
+    u = theta[reward_index]
+    scale = float(np.abs(u).sum())
+    sign = np.sign(u)
+
+    def se_of(grad: np.ndarray) -> float:
+        size = float(np.abs(grad).max())
+        if size == 0:
+            return 0.0
+        if flat.size and float(np.abs(flat.T @ grad).max()) > 1e-6 * size:
+            return float("inf")
+        return float(np.sqrt(max(grad @ cov @ grad, 0.0)))
+
+    reward_at_bound = any(names[i] in at_bounds for i in reward_index)
+    out: dict[str, dict[str, float]] = {}
+    for m, name in enumerate(model.module_names):
+        grad = np.zeros(d)
+        if scale > 0 and reward_at_bound:
+            estimate, se = u[m] / scale, float("inf")
+        elif scale > 0:
+            grad[reward_index] = -u[m] * sign / scale**2
+            grad[reward_index[m]] += 1.0 / scale
+            estimate = u[m] / scale
+            se = se_of(grad)
+        else:
+            estimate, se = float("nan"), float("inf")
+        out[f"{name}.weight"] = {
+            "estimate": float(estimate),
+            "low": float(max(estimate - z * se, -1.0)) if np.isfinite(se) else -1.0,
+            "high": float(min(estimate + z * se, 1.0)) if np.isfinite(se) else 1.0,
+            "se": se,
+        }
+    for module in model.modules:
+        j = _index(model, f"{module.name}.discount")
+        if j is None:
+            g = float(module.fixed_discount)
+            out[f"{module.name}.discount"] = {"estimate": g, "low": g, "high": g, "se": 0.0}
+            continue
+        lo, hi = (float(b) for b in model.bounds[j])
+        if names[j] in at_bounds:
+            if gradient is None:
+                low, high = lo, hi
+            else:
+                low, high = _one_sided((lo, hi), float(theta[j]), float(gradient[j]),
+                                       float(info[j, j]), z * z / 2)
+            out[f"{module.name}.discount"] = {"estimate": float(theta[j]), "low": low,
+                                              "high": high, "se": float("nan")}
+            continue
+        grad = np.zeros(d)
+        grad[j] = 1.0
+        se = se_of(grad)
+        out[f"{module.name}.discount"] = {
+            "estimate": float(theta[j]),
+            "low": float(max(theta[j] - z * se, lo)) if np.isfinite(se) else lo,
+            "high": float(min(theta[j] + z * se, hi)) if np.isfinite(se) else hi,
+            "se": se,
+        }
+    grad = np.zeros(d)
+    grad[reward_index] = sign
+    se = float("inf") if reward_at_bound else se_of(grad)
+    eta_hi = model.eta_max * len(model.modules)
+    if scale > 0 and np.isfinite(se):
+        half = z * se / scale  # on the log scale
+        low, high = scale * np.exp(-half), min(scale * np.exp(half), eta_hi)
+    else:
+        low, high = 0.0, eta_hi
+    out["eta"] = {"estimate": scale, "low": float(low), "high": float(high), "se": se}
+    return out
+
+
+def _at_bound(model: ModularModel, theta: np.ndarray, parameter: str, rtol: float = 1e-6) -> bool:
+    bounds = model.bounds
+    span = np.maximum(bounds[:, 1] - bounds[:, 0], 1e-12)
+    near = (np.abs(theta - bounds[:, 0]) <= rtol * span) | (
+        np.abs(theta - bounds[:, 1]) <= rtol * span
+    )
+    if parameter.endswith(".discount"):
+        j = _index(model, parameter)
+        return bool(near[j]) if j is not None else False
+    rewards = [_index(model, f"{m}.reward") for m in model.module_names]
+    if parameter == "eta":
+        return bool(near[rewards].any())
+    j = _index(model, parameter.replace(".weight", ".reward"))
+    return bool(near[j])
+
+
+# ----- one fit ---------------------------------------------------------------------------------
+
+
+def truth_values(task_truth: dict) -> dict[str, float]:
+    """The true value of each of :data:`PARAMETERS` from a ``truth.json`` task entry."""
+    out = {}
+    for m, name in enumerate(task_truth["modules"]):
+        out[f"{name}.weight"] = float(task_truth["normalized_rewards"][m])
+        out[f"{name}.discount"] = float(task_truth["discounts"][m])
+    out["eta"] = float(task_truth["eta"])
+    return out
+
+
+def error(parameter: str, estimate: float, truth: float) -> float:
+    """``|estimate - truth|``, or ``|log(estimate / truth)|`` for eta."""
+    if parameter == "eta":
+        if not (estimate > 0 and truth > 0):
+            return float("inf")
+        return float(abs(np.log(estimate / truth)))
+    return float(abs(estimate - truth))
+
+
+def interval_width(parameter: str, low: float, high: float) -> float:
+    """``high - low``, or ``log(high / low)`` for eta (infinite when ``low`` is 0)."""
+    if parameter == "eta":
+        return float(np.log(high / low)) if low > 0 else float("inf")
+    return float(high - low)
+
+
+def fit_and_compare(
+    data, truth: dict[str, float], model: ModularModel, config: Config, seed: int
+) -> dict:
+    """Fit one subject's decisions in one task and compare with the truth.
+
+    Returns:
+        ``{"fit": {...}, "rows": [...]}`` with one row (:data:`FIT_COLUMNS` less the key
+        columns) per parameter.
+    """
+    options = {"n_starts": config.n_starts} if config.method == "lbfgs" else {}
+    result = fit_decisions(data, model, method=config.method, random_state=seed, **options)
+    objective = WeightedObjective(model, data.demos)
+    _, gradient = objective.value_and_grad(result.params)
+    intervals = derived_intervals(
+        model, result.params, objective.hessian(result.params), config.level,
+        gradient=gradient, at_bounds=result.at_bounds(),
+    )
+    rows = []
+    for parameter in PARAMETERS:
+        iv, true = intervals[parameter], truth[parameter]
+        rows.append({
+            "parameter": parameter,
+            "truth": true,
+            "estimate": iv["estimate"],
+            "error": error(parameter, iv["estimate"], true),
+            "low": iv["low"],
+            "high": iv["high"],
+            "width": interval_width(parameter, iv["low"], iv["high"]),
+            "covered": bool(iv["low"] <= true <= iv["high"]),
+            "se": iv["se"],
+            "at_bound": _at_bound(model, result.params, parameter),
+            "n_decisions": result.n_decisions,
+            "log_likelihood": result.log_likelihood,
+            "converged": result.converged,
+        })
+    fit = {
+        "params": result.parameters,
+        "log_likelihood": result.log_likelihood,
+        "n_decisions": result.n_decisions,
+        "converged": result.converged,
+        "message": result.message,
+        "at_bounds": result.at_bounds(),
+        "wall_time_s": result.wall_time,
+    }
+    return {"fit": fit, "rows": rows}
+
+
+# ----- summary ---------------------------------------------------------------------------------
+
+
+def identification(parameter: str, rows: list[dict], config: Config, truth_weights: dict) -> str:
+    """The identification flag of one parameter in one task (module docstring)."""
+    if parameter.endswith(".discount"):
+        module = parameter.split(".")[0]
+        if truth_weights.get(module, 1.0) < config.zero_reward:
+            return "not identified (reward ~ 0)"
+    widths = np.array([r["width"] for r in rows], dtype=float)
+    if widths.size and float(np.median(widths)) > config.wide_interval:
+        return "weak (wide intervals)"
+    return "identified"
+
+
+def summarize(rows: list[dict], config: Config) -> list[dict]:
+    """One row per task and parameter (:data:`SUMMARY_COLUMNS`)."""
+    out = []
+    for task in config.tasks:
+        of_task = [r for r in rows if r["task"] == task]
+        weights = {}
+        for p in WEIGHTS:
+            values = [abs(r["truth"]) for r in of_task if r["parameter"] == p]
+            if values:
+                weights[p.split(".")[0]] = float(np.mean(values))
+        for parameter in PARAMETERS:
+            mine = [r for r in of_task if r["parameter"] == parameter]
+            if not mine:
+                continue
+            est = np.array([r["estimate"] for r in mine], dtype=float)
+            true = np.array([r["truth"] for r in mine], dtype=float)
+            signed = np.log(est / true) if parameter == "eta" else est - true
+            out.append({
+                "task": task,
+                "parameter": parameter,
+                "n_fits": len(mine),
+                "truth_mean": float(true.mean()),
+                "estimate_mean": float(est.mean()),
+                "mae": float(np.mean([r["error"] for r in mine])),
+                "bias": float(np.mean(signed)),
+                "coverage": float(np.mean([r["covered"] for r in mine])),
+                "median_width": float(np.median([r["width"] for r in mine])),
+                "n_whole_range": int(sum(not np.isfinite(r["se"]) for r in mine)),
+                "n_at_bound": int(sum(r["at_bound"] for r in mine)),
+                "identification": identification(parameter, mine, config, weights),
+            })
+    return out
+
+
+def overall_coverage(summary: list[dict]) -> dict[str, dict]:
+    """Coverage pooled over tasks and parameters, per identification flag:
+    ``flag -> {"n", "covered", "coverage"}`` (fits counted, not rows of ``summary``)."""
+    out: dict[str, dict] = {}
+    for r in summary:
+        entry = out.setdefault(r["identification"], {"n": 0, "covered": 0})
+        entry["n"] += r["n_fits"]
+        entry["covered"] += int(round(r["coverage"] * r["n_fits"]))
+    for entry in out.values():
+        entry["coverage"] = entry["covered"] / entry["n"] if entry["n"] else float("nan")
+    return out
+
+
+# ----- plot and report -------------------------------------------------------------------------
+
+
+def plot(rows: list[dict], config: Config, path: Path) -> Path:
+    """True against recovered values, one panel per parameter, colour by task, 95% bars."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13, 6.4))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 4)
+    panels = list(WEIGHTS) + ["eta"] + list(DISCOUNTS)
+    slots = [axes[0, 0], axes[0, 1], axes[0, 2], axes[0, 3], axes[1, 0], axes[1, 1], axes[1, 2]]
+    for ax, parameter in zip(slots, panels, strict=True):
+        for task in config.tasks:
+            mine = [r for r in rows if r["parameter"] == parameter and r["task"] == task]
+            if not mine:
+                continue
+            x = np.array([r["truth"] for r in mine])
+            y = np.array([r["estimate"] for r in mine])
+            lo = np.array([r["low"] for r in mine])
+            hi = np.array([r["high"] for r in mine])
+            ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)], fmt="o",
+                        ms=4, lw=0.7, capsize=0, alpha=0.8, color=f"C{task - 1}",
+                        label=f"task {task}")
+        if parameter == "eta":
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            lims = [20.0, config.eta_max * 3]
+        elif parameter.endswith(".weight"):
+            lims = [-1.02, 1.02]
+        else:
+            lims = [-0.02, 1.02]
+        ax.plot(lims, lims, color="0.5", lw=0.8, ls="--")
+        ax.set_xlim(lims if parameter != "eta" else [20.0, 300.0])
+        ax.set_ylim(lims)
+        if parameter == "eta":
+            from matplotlib.ticker import NullFormatter
+
+            ax.set_xticks([30, 50, 100, 200])
+            ax.set_xticklabels(["30", "50", "100", "200"])
+            ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_title(parameter, fontsize=10)
+        ax.set_xlabel("true", fontsize=8)
+        ax.set_ylabel("recovered", fontsize=8)
+        ax.tick_params(labelsize=8)
+        ax.grid(True, alpha=0.3)
+    handles, labels = slots[0].get_legend_handles_labels()
+    axes[1, 3].axis("off")
+    axes[1, 3].legend(handles, labels, loc="center", fontsize=9,
+                      title=f"{config.n_subjects} subjects x {config.n_trials} trials per task")
+    fig.suptitle(
+        f"Parameter recovery: per-subject fits; bars are {config.level:.0%} Wald "
+        "(delta-method) intervals, clipped to the range", fontsize=11)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=config.dpi)
+    return path
+
+
+def _markdown(config: Config, summary: list[dict], timings: dict, fits: list[dict]) -> str:
+    table = markdown_table(
+        [[str(r["task"]), r["parameter"], fmt(r["truth_mean"], 3), fmt(r["estimate_mean"], 3),
+          fmt(r["mae"], 3), fmt(r["bias"], 3), fmt(r["coverage"], 2), fmt(r["median_width"], 3),
+          f"{r['n_whole_range']}/{r['n_fits']}", f"{r['n_at_bound']}/{r['n_fits']}",
+          r["identification"]] for r in summary],
+        ["task", "parameter", "truth (mean)", "recovered (mean)", "MAE", "bias",
+         f"coverage ({config.level:.0%})", "median width", "whole range", "at bound",
+         "identification"],
+    )
+    at_bounds = {}
+    for f in fits:
+        for name in f["at_bounds"]:
+            at_bounds.setdefault(f["task"], {}).setdefault(name, 0)
+            at_bounds[f["task"]][name] += 1
+    bounds_text = "; ".join(
+        f"task {t}: " + ", ".join(f"{n} x{c}" for n, c in sorted(v.items()))
+        for t, v in sorted(at_bounds.items())
+    ) or "none"
+    overall = overall_coverage(summary)
+    overall_text = "; ".join(
+        f"{flag}: {v['covered']}/{v['n']} = {fmt(v['coverage'], 2)}" for flag, v in overall.items()
+    )
+    return (
+        "# Parameter recovery on synthetic subjects\n\n"
+        f"{config.n_subjects} synthetic subjects around the thesis's Figure 4.4 parameters "
+        f"(jitter: rewards {config.reward_jitter}, discounts {config.discount_jitter}, "
+        f"log eta {config.eta_jitter}), {config.n_trials} trials per task, seed {config.seed}; "
+        f"fit per subject and task: {config.method}, eta estimated (eta_max "
+        f"{config.eta_max:g}), discounts in [{config.discount_bounds[0]:g}, "
+        f"{config.discount_bounds[1]:g}].\n\n"
+        "Error: |recovered - true| (eta: |log(recovered / true)|, bias in log units). "
+        f"Intervals: {config.level:.0%} Wald intervals from the observed information "
+        "(Hessian of eq. 2.5), delta method for the weights w = u / sum|u| and for eta = "
+        "sum|u| (log scale), clipped to the range; \"whole range\" counts fits where the "
+        "information matrix is singular along a direction the quantity loads on. Width of "
+        "eta's interval: log(high / low).\n\n"
+        f"{table}\n\n"
+        f"Coverage pooled over tasks and parameters, by identification flag: {overall_text}."
+        "\n\n"
+        f"Parameters at a bound of the fit: {bounds_text}.\n\n"
+        "Identification: the discount of a module with reward ~ 0 does not affect the policy "
+        "(not identified); the path object is always about one lookahead ahead, so the path "
+        "reward trades off against the path discount (and with it eta and all weights) along "
+        "a ridge; a module with discount near 1 has nearly the same Q for every action. "
+        "Coverage far below the nominal level means the Wald intervals are too narrow there.\n\n"
+        f"Wall time: simulate {timings['simulate_s']:.1f} s, fit {timings['fit_s']:.1f} s, "
+        f"total {timings['total_s']:.1f} s.\n"
+    )
+
+
+# ----- the experiment --------------------------------------------------------------------------
+
+
+def run(config: Config | None, out: Path | str, progress: bool = True) -> dict:
+    """Simulate the study, fit every subject and task, write ``recovery.{md,csv,json,png}``.
+
+    Args:
+        config: the settings (None: the defaults).
+        out: output folder (created).
+        progress: show a progress bar.
+
+    Returns:
+        The JSON content: ``config``, ``truth`` (the simulated study's truth), ``fits`` (per
+        subject and task), ``rows`` (per fit and parameter), ``summary`` (per task and
+        parameter, :data:`SUMMARY_COLUMNS`), ``timings`` and ``files``.
+    """
+    config = config or Config()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    trials, truth = simulate_study(
+        config.tasks, config.n_subjects, config.n_trials, config.seed,
+        config=config.navigation, max_steps=config.max_steps,
+        subject_options={"reward_jitter": config.reward_jitter,
+                         "discount_jitter": config.discount_jitter,
+                         "eta_jitter": config.eta_jitter},
+    )
+    simulated = time.perf_counter()
+    model = navigation_model(estimate_eta=True, eta_max=config.eta_max,
+                             discount_bounds=config.discount_bounds)
+    subjects = list(truth["subjects"])
+    keys = [(s, t) for s in subjects for t in config.tasks]
+    seeds = spawn_seeds(config.seed, len(keys))
+    rows: list[dict] = []
+    fits: list[dict] = []
+    with _common.progress(len(keys), "recovery fits", progress) as advance:
+        for (subject, task), seed in zip(keys, seeds, strict=True):
+            mine = [t for t in trials if t.subject == subject and t.task == task]
+            data, report = decisions(mine, config.navigation)
+            true = truth_values(truth["subjects"][subject][str(task)])
+            res = fit_and_compare(data, true, model, config, seed)
+            fits.append({"subject": subject, "task": task, **res["fit"],
+                         "excluded": report["total"]["excluded"]})
+            rows += [{"subject": subject, "task": task, **r} for r in res["rows"]]
+            advance()
+    fitted = time.perf_counter()
+    summary = summarize(rows, config)
+    timings = {"simulate_s": simulated - start, "fit_s": fitted - simulated}
+    files = {
+        "png": str(plot(rows, config, out / f"{STEM}.png")),
+        "csv": str(write_csv(out / f"{STEM}.csv", summary, SUMMARY_COLUMNS)),
+        "fits_csv": str(write_csv(out / f"{STEM}-fits.csv", rows, FIT_COLUMNS)),
+        "json": str(out / f"{STEM}.json"),
+        "md": str(out / f"{STEM}.md"),
+    }
+    timings["total_s"] = time.perf_counter() - start
+    (out / f"{STEM}.md").write_text(_markdown(config, summary, timings, fits))
+    result = {
+        "experiment": "recovery",
+        "config": asdict(config),
+        "interval_method": (
+            f"Wald {config.level:.0%} from the observed information, delta method for weights "
+            "and eta (log scale), clipped to the range"
+        ),
+        "truth": {k: v for k, v in truth.items() if k != "trials"},
+        "fits": fits,
+        "rows": rows,
+        "summary": summary,
+        "overall_coverage": overall_coverage(summary),
+        "timings": timings,
+        "wall_time_s": timings["total_s"],
+        "files": files,
+    }
+    write_json(out / f"{STEM}.json", result)
+    return result
