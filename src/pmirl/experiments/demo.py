@@ -1,0 +1,674 @@
+"""``pmirl demo``: the whole pipeline on a small simulated study (or on given data), one report.
+
+Without data (the default) the demo
+
+1. **simulates** a small study (:func:`pmirl.simulate.simulate_study`): ``n_subjects``
+   synthetic subjects walk ``n_trials`` generated scenes in each of the four tasks, with known
+   parameters: the thesis's Figure 4.4 normalised rewards and discounts and the confidences of
+   :data:`pmirl.simulate.DEFAULT_ETA` (no between-subject jitter unless ``jitter=True``);
+2. **writes** it to ``out/data/`` in both formats (``vr-walking/`` and ``table/``, plus
+   ``truth.json``, :func:`pmirl.simulate.write_study`) and **reads it back** with
+   :func:`pmirl.data.io.read_trials` (the table, no cut-offs; the vr-walking copy is read too,
+   without cut-offs, and compared with it);
+3. **fits** the modular model per task, pooled over subjects, and **evaluates** the modular,
+   Reflex and Random agents (angular difference and log likelihood, thesis Table 4.2; in sample
+   and cross-validated over trials, :func:`pmirl.evaluate.evaluate_decisions`);
+4. draws **Figures 4.4 and 4.5** (:mod:`pmirl.experiments.figure_4_4`,
+   :mod:`pmirl.experiments.figure_4_5`) and, when those modules exist and ``other_figures``,
+   Figures 4.6 and 4.7;
+5. writes ``out/report.md``: the tables, the figures (relative links), the *true* parameters
+   beside the recovered ones and the recovery error; ``out/demo.json`` holds every number.
+
+With ``data`` it does the same on that folder (any format :func:`read_trials` reads, with the
+format's default cut-offs), with the thesis's values beside ours instead of a truth column. A
+simulated study's root folder (holding ``table/`` and ``truth.json``) is accepted too: its
+truth is then shown.
+
+``quick=True`` shrinks everything (1 subject, 1 trial per task, no cross-validation, 1 walk
+per trial, fewer optimizer starts, no Figures 4.6/4.7) for a smoke test of a few seconds.
+
+Recovery caveats the report spells out: a module whose true reward is about 0 (task 1's target
+and obstacle, task 2's target) has an unidentifiable discount (any discount explains a zero
+reward); discounts on the bounds [0.1, 0.9] are one-sided; eta and the path discount trade off
+against each other in the path-only task.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import inspect
+import json
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pmirl.data.io import read_trials
+from pmirl.domains.navigation import NavigationConfig, decisions
+from pmirl.evaluate import evaluate_decisions, evaluation_table, n_fits
+from pmirl.experiments import figure_4_4, figure_4_5
+from pmirl.experiments._common import fmt, markdown_table, spawn_seeds, to_jsonable, write_json
+from pmirl.experiments.figure_4_4 import MODULE_NAMES, TASK_NAMES, TaskFit
+from pmirl.fit import METHODS
+from pmirl.navigation_fit import navigation_model
+from pmirl.simulate import DEFAULT_ETA, THESIS_PARAMETERS, simulate_study, write_study
+
+IDENTIFIABLE_REWARD = 0.05
+"""A module whose true (or thesis) |reward| is below this has no identifiable discount."""
+OTHER_FIGURES = ("figure_4_6", "figure_4_7")
+OTHER_FIGURE_OPTIONS = {
+    "figure_4_6": {"grid_step": 0.05, "n_starts": 3, "n_concavity_points": 5},
+    "figure_4_7": {"n_starts": 3},
+}
+"""Lighter settings the demo gives Figures 4.6 and 4.7 (where their Config has the field):
+a 0.05 weight grid instead of 0.02, 3 L-BFGS starts instead of 8."""
+
+DEFAULTS = {
+    False: {"n_subjects": 3, "n_trials": 4, "n_folds": 3, "walks_per_trial": 1,
+            "n_starts": 6, "cv_starts": 3, "other_figures": True},
+    True: {"n_subjects": 1, "n_trials": 1, "n_folds": 0, "walks_per_trial": 1,
+           "n_starts": 2, "cv_starts": 2, "other_figures": False},
+}
+"""The settings left at None take these values, by ``quick``."""
+
+
+@dataclass
+class Config:
+    """Settings of the demo (module docstring); None fields take :data:`DEFAULTS` by ``quick``.
+
+    Attributes:
+        data: a data folder to analyse; None simulates a study.
+        quick: the small smoke-test version.
+        seed: master seed (simulation, fits, folds, walks).
+        n_subjects: synthetic subjects (default 3; quick 1).
+        n_trials: trials per subject and task (default 4; quick 1).
+        tasks: tasks to simulate (None: 1 to 4) or, with ``data``, to read (None: all).
+        jitter: let the synthetic subjects' parameters scatter around the thesis's
+            (:meth:`pmirl.simulate.SyntheticSubject.draw`); the truth shown is then the mean
+            over subjects.
+        method: optimizer of the in-sample fits (``"lbfgs"``, multi-start, default: it finds
+            the same optimum as CMA-ES here in a quarter of the time; ``"cmaes"``: the thesis's).
+        n_starts: L-BFGS starts of the in-sample fits (default 6; quick 2).
+        n_folds: cross-validation folds over trials (default 3; quick 0: in sample only);
+            lowered to the number of trials of a task when it has fewer.
+        cv_starts: L-BFGS starts of each fold's fit (default 3; quick 2).
+        walks_per_trial: softmax walks of each agent per human trial in the figures
+            (default 1; quick 1).
+        other_figures: also draw Figures 4.6 and 4.7 when their modules exist (default True;
+            quick False).
+        subjects: with ``data``, the subjects to read (None: all).
+        dpi: resolution of the PNGs.
+    """
+
+    data: Path | None = None
+    quick: bool = False
+    seed: int = 0
+    n_subjects: int | None = None
+    n_trials: int | None = None
+    tasks: tuple[int, ...] | None = None
+    jitter: bool = False
+    method: str = "lbfgs"
+    n_starts: int | None = None
+    n_folds: int | None = None
+    cv_starts: int | None = None
+    walks_per_trial: int | None = None
+    other_figures: bool | None = None
+    subjects: tuple[str, ...] | None = None
+    dpi: int = 110
+
+    def __post_init__(self) -> None:
+        if self.data is not None:
+            self.data = Path(self.data)
+        if self.tasks is not None:
+            self.tasks = tuple(int(t) for t in self.tasks)
+            if not self.tasks:
+                raise ValueError("Config: tasks is empty")
+        if self.subjects is not None:
+            self.subjects = tuple(str(s) for s in self.subjects)
+        if self.method not in METHODS:
+            raise ValueError(f"Config: method must be one of {METHODS}, got {self.method!r}")
+        for name in ("n_subjects", "n_trials", "n_starts", "cv_starts", "walks_per_trial"):
+            value = getattr(self, name)
+            if value is not None and int(value) < 1:
+                raise ValueError(f"Config: {name} must be >= 1, got {value}")
+        if self.n_folds is not None and (self.n_folds < 0 or self.n_folds == 1):
+            raise ValueError(f"Config: n_folds must be 0 (none) or >= 2, got {self.n_folds}")
+
+    def resolved(self) -> dict:
+        """The effective settings (None fields filled from :data:`DEFAULTS`)."""
+        out = dataclasses.asdict(self)
+        for key, value in DEFAULTS[bool(self.quick)].items():
+            if out.get(key) is None:
+                out[key] = value
+        return out
+
+
+# ----- data -----------------------------------------------------------------------------------
+
+
+def simulate(settings: dict, out: Path) -> tuple[list, dict, dict]:
+    """Simulate, write (both formats) and read back the study; returns ``(trials, truth,
+    info)`` with the paths and the round-trip check in ``info``."""
+    jitter = {} if settings["jitter"] else {
+        "reward_jitter": 0.0, "discount_jitter": 0.0, "eta_jitter": 0.0}
+    trials, truth = simulate_study(
+        tasks=settings["tasks"] or (1, 2, 3, 4), n_subjects=settings["n_subjects"],
+        n_trials=settings["n_trials"], seed=settings["seed"], subject_options=jitter,
+    )
+    paths = write_study(trials, truth, out / "data")
+    table_dir = paths["samples"].parent
+    read, report = read_trials(table_dir)
+    vr, _ = read_trials(paths["vr_walking"], drop_first=0, drop_last=0)
+    info = {
+        "paths": {k: str(v) for k, v in paths.items()},
+        "read_from": str(table_dir),
+        "read_report": report.summary(),
+        "roundtrip": roundtrip_check(read, vr),
+        "n_simulated": len(trials),
+    }
+    return read, truth, info
+
+
+def roundtrip_check(table: list, vr: list) -> dict:
+    """Compare the trials read from the table and the vr-walking copies of one study."""
+    key = {(t.subject, t.trial): t for t in vr}
+    worst, missing, counts = 0.0, 0, 0
+    for t in table:
+        other = key.get((t.subject, t.trial))
+        if other is None or other.n_samples != t.n_samples:
+            missing += 1
+            continue
+        worst = max(worst, float(np.abs(other.position - t.position).max()))
+        counts += int(np.array_equal(other.target_removed_at, t.target_removed_at)
+                      and np.array_equal(other.obstacle_removed_at, t.obstacle_removed_at))
+    return {"n_table": len(table), "n_vr_walking": len(vr), "unmatched": missing,
+            "max_position_difference_m": worst, "same_removals": counts}
+
+
+def truth_by_task(truth: dict, tasks: list[int]) -> dict[int, dict]:
+    """Per task, the true normalised rewards, discounts and eta (mean over subjects) in
+    :data:`MODULE_NAMES` order."""
+    out = {}
+    for task in tasks:
+        per = [s[str(task)] for s in truth["subjects"].values() if str(task) in s]
+        if not per:
+            continue
+        out[task] = {
+            "normalized_rewards": np.mean([p["normalized_rewards"] for p in per], axis=0).tolist(),
+            "discounts": np.mean([p["discounts"] for p in per], axis=0).tolist(),
+            "eta": float(np.mean([p["eta"] for p in per])),
+            "n_subjects": len(per),
+        }
+    return out
+
+
+def _given_data(path: Path) -> tuple[Path, dict | None]:
+    """The folder to read for ``--data`` and its truth, when it is a simulated study."""
+    truth_path = next((p for p in (path / "truth.json", path.parent / "truth.json")
+                       if path.is_dir() and p.is_file()), None)
+    truth = json.loads(truth_path.read_text()) if truth_path else None
+    if path.is_dir() and (path / "table").is_dir() and not any(path.glob("*.data")) \
+            and not any(path.glob("samples.*")):
+        return path / "table", truth
+    return path, truth
+
+
+# ----- tables ---------------------------------------------------------------------------------
+
+
+def recovery_rows(fits: dict[int, TaskFit], reference: dict[int, dict]) -> list[dict]:
+    """Per task and module: recovered reward and discount, the reference (truth or thesis) and
+    the differences; ``identifiable`` is False where the reference |reward| is below
+    :data:`IDENTIFIABLE_REWARD` (the discount then has no effect on the policy)."""
+    rows = []
+    for task, fit in sorted(fits.items()):
+        ref = reference.get(task)
+        rewards, discounts = fit.vector("normalized_rewards"), fit.vector("discounts")
+        at_bounds = set(fit.summary.get("at_bounds", []))
+        for i, module in enumerate(MODULE_NAMES):
+            ref_r = None if ref is None else float(ref["normalized_rewards"][i])
+            ref_g = None if ref is None else float(ref["discounts"][i])
+            rows.append({
+                "task": task, "module": module,
+                "reward": rewards[i], "reference_reward": ref_r,
+                "reward_error": None if ref_r is None else rewards[i] - ref_r,
+                "discount": discounts[i], "reference_discount": ref_g,
+                "discount_error": None if ref_g is None else discounts[i] - ref_g,
+                "identifiable": None if ref_r is None else abs(ref_r) >= IDENTIFIABLE_REWARD,
+                "discount_at_bound": f"{module}.discount" in at_bounds,
+            })
+    return rows
+
+
+def recovery_summary(rows: list[dict]) -> dict:
+    """Largest and mean absolute errors (discounts: identifiable modules only)."""
+    r = [abs(x["reward_error"]) for x in rows if x["reward_error"] is not None]
+    g = [abs(x["discount_error"]) for x in rows
+         if x["discount_error"] is not None and x["identifiable"]]
+    return {
+        "max_abs_reward_error": max(r) if r else None,
+        "mean_abs_reward_error": float(np.mean(r)) if r else None,
+        "max_abs_discount_error_identifiable": max(g) if g else None,
+        "mean_abs_discount_error_identifiable": float(np.mean(g)) if g else None,
+    }
+
+
+def recovery_table(rows: list[dict], label: str) -> str:
+    """Markdown: per task and module, the reference (``label``: "true" or "thesis") beside the
+    recovered reward and discount, and their differences."""
+    out = []
+    for r in rows:
+        note = ""
+        if r["identifiable"] is False:
+            note = " †"
+        if r["discount_at_bound"]:
+            note += " ‡"
+        out.append([
+            f"{r['task']}: {TASK_NAMES.get(r['task'], '')}", r["module"],
+            fmt(r["reference_reward"], 3), fmt(r["reward"], 3), fmt(r["reward_error"], 3),
+            fmt(r["reference_discount"], 3), fmt(r["discount"], 3) + note,
+            fmt(r["discount_error"], 3),
+        ])
+    diff = "error" if label == "true" else "ours − thesis"
+    return markdown_table(out, ["task", "module", f"{label} reward", "recovered reward", diff,
+                                f"{label} discount", "recovered discount", diff])
+
+
+def eta_table(fits: dict[int, TaskFit], reference: dict[int, dict], label: str) -> str:
+    """Markdown: per task, the reference eta (when known) beside the recovered eta and the
+    fit's log likelihood."""
+    out = []
+    for task, fit in sorted(fits.items()):
+        ref = reference.get(task, {}).get("eta")
+        out.append([
+            f"{task}: {TASK_NAMES.get(task, '')}", fmt(ref, 1), fmt(fit.eta, 1),
+            "—" if ref is None else f"{fit.eta / ref:.2f}",
+            str(fit.summary.get("n_decisions")), fmt(fit.summary.get("log_likelihood"), 1),
+            fmt(fit.summary.get("thesis_log_likelihood"), 1),
+        ])
+    return markdown_table(out, ["task", f"{label} η", "recovered η", "ratio", "decisions",
+                                "log likelihood", "LL thesis (η = 1)"])
+
+
+def data_table(per_task: dict[int, dict]) -> str:
+    """Markdown: per task, subjects, trials, samples, decisions and exclusions."""
+    out = []
+    for task, d in sorted(per_task.items()):
+        excluded = "; ".join(f"{c} {r}" for r, c in d["excluded"].items()) or "none"
+        out.append([f"{task}: {TASK_NAMES.get(task, '')}", str(d["n_subjects"]),
+                    str(d["n_trials"]), str(d["n_samples"]), str(d["n_decisions"]), excluded])
+    return markdown_table(out, ["task", "subjects", "trials", "samples", "decisions",
+                                "excluded samples"])
+
+
+# ----- other figures --------------------------------------------------------------------------
+
+
+def _other_figure(name: str, data_dir: Path, trials: list, settings: dict, out: Path) -> dict:
+    """Run ``pmirl.experiments.<name>`` if it exists; returns its files or the failure."""
+    if importlib.util.find_spec(f"pmirl.experiments.{name}") is None:
+        return {"status": "absent"}
+    start = time.perf_counter()
+    try:
+        module = importlib.import_module(f"pmirl.experiments.{name}")
+        fields = {f.name for f in dataclasses.fields(module.Config)}
+        tasks = sorted({t.task for t in trials})
+        if name == "figure_4_7" and 4 not in tasks:
+            return {"status": "skipped", "error": "Figure 4.7 needs task 4 (not in the data)"}
+        kwargs = {"data": data_dir, **OTHER_FIGURE_OPTIONS.get(name, {})}
+        if "seed" in fields:
+            kwargs["seed"] = settings["seed"]
+        if "tasks" in fields and name == "figure_4_6":
+            kwargs["tasks"] = tuple(tasks)
+        if "dpi" in fields:
+            kwargs["dpi"] = settings["dpi"]
+        config = module.Config(**{k: v for k, v in kwargs.items() if k in fields})
+        params = inspect.signature(module.run).parameters
+        extra = {"trials": trials} if "trials" in params else {}
+        result = module.run(config, out / name.replace("_", "-", 1).replace("_", "."),
+                            progress=False, **extra)
+        files = result.get("files", [])
+        files = list(files.values()) if isinstance(files, dict) else list(files)
+        return {"status": "ok", "files": files, "wall_time_s": time.perf_counter() - start}
+    except Exception as error:  # noqa: BLE001 - a demo keeps going; the report says why
+        return {"status": "failed", "error": f"{type(error).__name__}: {error}",
+                "wall_time_s": time.perf_counter() - start}
+
+
+# ----- the demo -------------------------------------------------------------------------------
+
+
+class _Bar:
+    """One rich progress bar whose total can change (the demo learns it after reading)."""
+
+    def __init__(self, progress=None) -> None:
+        self._progress = progress
+        self._task = progress.add_task("pmirl demo", total=1) if progress else None
+
+    def set_total(self, total: int) -> None:
+        if self._progress:
+            self._progress.update(self._task, total=max(int(total), 1))
+
+    def advance(self, n: int = 1, description: str | None = None) -> None:
+        if not self._progress:
+            return
+        if description is None:
+            self._progress.advance(self._task, n)
+        else:
+            self._progress.update(self._task, advance=n, description=description)
+
+    def finish(self) -> None:
+        if self._progress:
+            total = self._progress.tasks[0].total
+            self._progress.update(self._task, completed=total, description="pmirl demo: done")
+
+
+@contextmanager
+def _bar(enabled: bool) -> Iterator[_Bar]:
+    """A :class:`_Bar` (rich, like :func:`pmirl.experiments._common.progress`), or a silent one."""
+    if not enabled:
+        yield _Bar()
+        return
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), TimeRemainingColumn()) as progress:
+        bar = _Bar(progress)
+        yield bar
+        bar.finish()
+
+
+def _rel(path: str | Path, out: Path) -> str:
+    try:
+        return Path(path).resolve().relative_to(out.resolve()).as_posix()
+    except ValueError:
+        return Path(path).as_posix()
+
+
+def run(config: Config | None, out: Path | str, progress: bool = True) -> dict:
+    """Run the demo (module docstring) and write ``out/report.md`` and ``out/demo.json``.
+
+    Returns:
+        The JSON content: ``settings``, ``data`` (source, read report, per-task counts),
+        ``truth`` or ``thesis`` per task, ``fits``, ``recovery`` (rows and summary),
+        ``evaluation`` (per task :func:`pmirl.evaluate.evaluate_decisions` results and the
+        Markdown table), ``figures``, ``timings_s``, ``wall_time_s`` and ``files``.
+    """
+    config = config or Config()
+    settings = config.resolved()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    timings: dict[str, float] = {}
+    navigation = NavigationConfig()
+    model = navigation_model()
+    seeds = spawn_seeds(settings["seed"], 4)
+    simulated = config.data is None
+    n_tasks_guess = len(settings["tasks"] or (1, 2, 3, 4))
+    n_sim = n_tasks_guess * settings["n_subjects"] * settings["n_trials"] if simulated else 0
+    with _bar(progress) as bar:
+        # 1-2. Data (the bar's total is set once the data are known).
+        bar.set_total(n_sim + 1)
+        tick = time.perf_counter()
+        if simulated:
+            bar.advance(0, description=f"simulating {n_sim} walks, writing, reading back")
+            trials, truth, data_info = simulate(settings, out)
+            data_dir = Path(data_info["read_from"])
+        else:
+            data_dir, truth = _given_data(config.data)
+            bar.advance(0, description=f"reading {data_dir}")
+            trials, report = read_trials(data_dir, subjects=config.subjects,
+                                         tasks=config.tasks)
+            data_info = {"read_from": str(data_dir), "read_report": report.summary(),
+                         "notes": list(report.notes)}
+        bar.advance(n_sim + 1)
+        timings["data"] = time.perf_counter() - tick
+        if not trials:
+            raise ValueError(f"{data_dir}: no trials")
+        tasks = sorted({t.task for t in trials})
+        n_trials_of = {task: len({(t.subject, t.trial) for t in trials if t.task == task})
+                       for task in tasks}
+        folds = {task: (min(settings["n_folds"], n_trials_of[task])
+                        if settings["n_folds"] >= 2 and n_trials_of[task] >= 2 else 0)
+                 for task in tasks}
+        fig44 = figure_4_4.Config(data=data_dir, method=settings["method"], seed=seeds[1],
+                                  walks_per_trial=settings["walks_per_trial"],
+                                  dpi=settings["dpi"])
+        fig45 = figure_4_5.Config(data=data_dir, method=settings["method"], seed=seeds[2],
+                                  walks_per_trial=settings["walks_per_trial"],
+                                  dpi=settings["dpi"])
+        bar.set_total(
+            n_sim + 1
+            + sum(n_fits(1, len(model.modules), folds[t], False) for t in tasks)
+            + figure_4_4.n_steps(fig44, trials, fits={0: None})
+            + figure_4_5.n_steps(fig45, trials, fits={0: None})
+            + (len(OTHER_FIGURES) if settings["other_figures"] else 0) + 1
+        )
+        advance = bar.advance
+        evaluation: dict[str, dict] = {}
+        per_task: dict[int, dict] = {}
+        fits: dict[int, TaskFit] = {}
+        figures: dict[str, dict] = {}
+        # 3. Fits and evaluation.
+        tick = time.perf_counter()
+        for task in tasks:
+            mine = [t for t in trials if t.task == task]
+            data, report = decisions(mine, navigation)
+            advance(0, description=f"task {task}: fitting and evaluating ({len(data)} decisions, "
+                                   f"{folds[task]} folds)")
+            result = evaluate_decisions(
+                data, model, n_folds=folds[task], seed=seeds[0], method=settings["method"],
+                cv_method="lbfgs", importance=False,
+                method_options=({"n_starts": settings["n_starts"]}
+                                if settings["method"] == "lbfgs" else None),
+                cv_options={"n_starts": settings["cv_starts"]}, advance=advance,
+            )
+            result["decisions_report"] = report["total"]
+            evaluation[str(task)] = result
+            fits[task] = TaskFit.from_summary(task, result["fit"], model)
+            per_task[task] = {
+                "n_subjects": len({t.subject for t in mine}), "n_trials": len(mine),
+                "n_samples": report["total"]["n_samples"],
+                "n_decisions": report["total"]["n_decisions"],
+                "excluded": report["total"]["excluded"],
+            }
+        timings["fit_and_evaluate"] = time.perf_counter() - tick
+        # 4. Figures.
+        tick = time.perf_counter()
+        r44 = figure_4_4.run(fig44, out / "figure-4.4", trials=trials, fits=fits,
+                             advance=advance)
+        figures["figure_4_4"] = {"status": "ok", "files": r44["files"],
+                                 "wall_time_s": time.perf_counter() - tick}
+        timings["figure_4_4"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        r45 = figure_4_5.run(fig45, out / "figure-4.5", trials=trials, fits=fits,
+                             advance=advance)
+        figures["figure_4_5"] = {"status": "ok", "files": r45["files"],
+                                 "wall_time_s": time.perf_counter() - tick,
+                                 "table": r45["table"]}
+        timings["figure_4_5"] = time.perf_counter() - tick
+        if settings["other_figures"]:
+            for name in OTHER_FIGURES:
+                advance(0, description=f"{name.replace('_', ' ')} (if available)")
+                tick = time.perf_counter()
+                figures[name] = _other_figure(name, data_dir, trials, settings, out)
+                timings[name] = time.perf_counter() - tick
+                advance()
+        # 5. Report.
+        advance(0, description="writing the report")
+        if truth is not None:
+            reference, label = truth_by_task(truth, tasks), "true"
+        else:
+            reference = {t: {"normalized_rewards": list(p["rewards"]),
+                             "discounts": list(p["discounts"])}
+                         for t, p in THESIS_PARAMETERS.items()}
+            label = "thesis"
+        rows = recovery_rows(fits, reference)
+        study = {"tasks": evaluation}
+        eval_md = evaluation_table(study)
+        wall = time.perf_counter() - start
+        timings["total"] = wall
+        result = {
+            "experiment": "demo",
+            "settings": to_jsonable(settings),
+            "simulated": simulated,
+            "data": {**data_info, "per_task": per_task},
+            "reference": {"label": label, "per_task": reference},
+            "fits": {str(t): f.to_dict() for t, f in fits.items()},
+            "recovery": {"rows": rows, "summary": recovery_summary(rows)},
+            "evaluation": {"tasks": evaluation, "table": eval_md, "folds": folds},
+            "figures": figures,
+            "timings_s": timings,
+            "wall_time_s": wall,
+        }
+        report_path = out / "report.md"
+        report_path.write_text(report_markdown(result, fits, out))
+        files = [str(report_path), str(out / "demo.json")]
+        for fig in figures.values():
+            files += [str(f) for f in fig.get("files", [])]
+        if simulated:
+            files += list(data_info["paths"].values())
+        result["files"] = files
+        write_json(out / "demo.json", result)
+        advance()
+    return to_jsonable(result)
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def report_markdown(result: dict, fits: dict[int, TaskFit], out: Path) -> str:
+    """The Markdown report of a demo run (``result`` as :func:`run` builds it)."""
+    settings = result["settings"]
+    label = result["reference"]["label"]
+    reference = {int(k): v for k, v in result["reference"]["per_task"].items()}
+    lines = ["# pmirl demo", ""]
+    if result["simulated"]:
+        jitter = ("with between-subject jitter (truth = mean over subjects)"
+                  if settings["jitter"] else "all with the same parameters")
+        lines += [
+            f"A simulated study: {_count(settings['n_subjects'], 'synthetic subject')} × "
+            f"{_count(len(result['data']['per_task']), 'task')} × "
+            f"{_count(settings['n_trials'], 'trial')} "
+            f"(seed {settings['seed']}), {jitter}: the thesis's Figure 4.4 rewards and "
+            f"discounts, confidences η = "
+            + ", ".join(f"{DEFAULT_ETA[t]:g} (task {t})" for t in sorted(result['data']
+                                                                         ['per_task'])) + ".",
+            f"Written to `{_rel(result['data']['paths']['vr_walking'], out)}/` and "
+            f"`{_rel(Path(result['data']['paths']['samples']).parent, out)}/` "
+            f"(with `{_rel(result['data']['paths']['truth'], out)}`), read back with "
+            f"`read_trials` from `{_rel(result['data']['read_from'], out)}`: "
+            f"{result['data']['read_report']}.",
+        ]
+        rt = result["data"]["roundtrip"]
+        lines.append(
+            f"Round trip: the vr-walking copy reads back as {rt['n_vr_walking']} trials "
+            f"({rt['unmatched']} unmatched), positions within "
+            f"{rt['max_position_difference_m'] * 1000:.1f} mm of the table's (the format "
+            f"rounds to 1 mm), the same removals in {rt['same_removals']} of {rt['n_table']}."
+        )
+    else:
+        lines += [f"Data: `{result['data']['read_from']}`: {result['data']['read_report']}."]
+    lines += [
+        "",
+        f"Mode: {'quick' if settings['quick'] else 'default'}; optimizer {settings['method']}"
+        f"; wall time {result['wall_time_s']:.1f} s ("
+        + ", ".join(f"{k} {v:.1f} s" for k, v in result["timings_s"].items() if k != "total")
+        + ").",
+        "",
+        "## Data",
+        "",
+        data_table({int(k): v for k, v in result["data"]["per_task"].items()}),
+        "",
+        "## Recovered parameters",
+        "",
+        "Pooled fit per task (all subjects' decisions), modules [target, obstacle, path]; "
+        "rewards normalised so that their absolute values sum to 1 (thesis eq. 2.5, "
+        "Figure 4.4); η estimated with them (policy softmax(η Q)); discounts bounded to "
+        "[0.1, 0.9] as in the thesis.",
+        "",
+        recovery_table(result["recovery"]["rows"], label),
+        "",
+        "† the " + label + " reward is about 0 (|r| < "
+        f"{IDENTIFIABLE_REWARD}): the discount has almost no effect on the policy and is not "
+        "identifiable. ‡ the discount ended on a bound (its uncertainty is one-sided).",
+        "",
+    ]
+    summary = result["recovery"]["summary"]
+    if summary["max_abs_reward_error"] is not None:
+        word = "Recovery error" if label == "true" else "Difference from the thesis"
+        lines += [
+            f"{word}: rewards max {fmt(summary['max_abs_reward_error'], 3)}, mean "
+            f"{fmt(summary['mean_abs_reward_error'], 3)}; discounts of identifiable modules "
+            f"max {fmt(summary['max_abs_discount_error_identifiable'], 3)}, mean "
+            f"{fmt(summary['mean_abs_discount_error_identifiable'], 3)}.",
+            "",
+        ]
+    lines += [eta_table(fits, reference, label), ""]
+    if label == "thesis":
+        lines += ["(The thesis reports no η: its likelihoods appear to use the normalised "
+                  "rewards with η = 1, the \"LL thesis\" column.)", ""]
+    folds = result["evaluation"]["folds"]
+    cv = ("cross-validated over trials with "
+          + ", ".join(f"{n} folds (task {t})" for t, n in folds.items())
+          if any(folds.values()) else "in sample only (no cross-validation)")
+    lines += [
+        "## Agents: modular vs Reflex vs Random (thesis Table 4.2)",
+        "",
+        "Angular difference (degrees) between the action the agent chooses and the human's "
+        + ("(here: the simulated subjects') " if result["simulated"] else "")
+        + "action, and log likelihood of those actions under the "
+        "agent's policy: *LL* with each agent's fitted confidence, *LL thesis* with the "
+        "normalised rewards (modular) or unit-scale scores (Reflex) at η = 1, the thesis's "
+        f"apparent convention. {cv.capitalize()}.",
+        "",
+        result["evaluation"]["table"],
+        "",
+    ]
+    figs = result["figures"]
+    for name, title in (("figure_4_4", "Figure 4.4: trajectories"),
+                        ("figure_4_5", "Figure 4.5: targets and obstacles hit")):
+        fig = figs.get(name, {})
+        png = next((f for f in fig.get("files", []) if str(f).endswith(".png")), None)
+        lines += [f"## {title}", ""]
+        if png:
+            lines += [f"![{title}]({_rel(png, out)})", ""]
+        if name == "figure_4_4":
+            lines += ["Black: the subjects' trajectories on the scene most subjects walked; "
+                      "green: the modular agent with the recovered parameters walking from the "
+                      "same starts (softmax policy, fitted η). Captions: recovered and thesis "
+                      "rewards and discounts.", ""]
+        if name == "figure_4_5" and fig.get("table"):
+            lines += ["Per trial, mean and 95% percentile-bootstrap interval over trials; the "
+                      "agents walk every human trial's scene from the human's start.", "",
+                      fig["table"], ""]
+    for name in OTHER_FIGURES:
+        fig = figs.get(name)
+        if fig is None:
+            continue
+        title = name.replace("figure_", "Figure ").replace("_", ".")
+        if fig["status"] == "ok":
+            png = next((f for f in fig["files"] if str(f).endswith(".png")), None)
+            lines += [f"## {title}", ""]
+            if png:
+                lines += [f"![{title}]({_rel(png, out)})", ""]
+        elif fig["status"] in ("failed", "skipped"):
+            lines += [f"## {title}", "", f"Not drawn: {fig['error']}", ""]
+    lines += ["## Files", "", "- `demo.json`: every number of this report."]
+    for fig in figs.values():
+        for f in fig.get("files", []):
+            lines.append(f"- `{_rel(f, out)}`")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,682 @@
+"""Thesis Figure 4.4: human and modular-agent trajectories per task, with the recovered parameters.
+
+Section 4.2: the modular model (modules ``[target, obstacle, path]``, a reward and a discount
+each, thesis eq. 2.2; softmax confidence eta, eq. 2.3) is fitted per task to the decisions of
+every subject together (pooled, :func:`pmirl.navigation_fit.fit_decisions`, eq. 2.5), and the
+agent with the recovered parameters walks the humans' scenes.
+
+One panel per task (2 x 2):
+
+- **Scene**: the scene that the most subjects walked in that task (scenes are matched by
+  geometry: the same path waypoints and the same targets and obstacles, each within
+  ``scene_tolerance_m``, :func:`same_scene`; in the real data a trial number is one scene for
+  every subject, 8 paths used 16 times each across the tasks). ``Config.scenes`` picks a scene
+  explicitly. The panel shows the *representative* trial's scene: the targets (blue) and
+  obstacles (red) present at its first kept sample, the path (gray) and its end point.
+- **Humans** (black): every trial of that scene, the samples as read (after the reader's
+  cut-offs: for the vr-walking data the first 5 and last 15 samples are gone, so the black
+  lines stop short of the end point).
+- **Agent** (green): the modular agent with the task's pooled fit, walking with
+  :func:`pmirl.simulate.walk` from each human trial's first kept position and heading
+  (:func:`pmirl.domains.scenes.scene_from_trial`) at that trial's median step length until it
+  reaches the end point or ``max_steps_factor`` times the human's number of steps.
+  ``sampling="softmax"`` (default) samples the policy with the fitted eta
+  (``walks_per_trial`` seeds per human trial); ``"greedy"`` takes the argmax (one walk, it is
+  deterministic).
+- **Caption**: the recovered normalised rewards (absolute values sum to 1) and discounts in
+  ``[target, obstacle, path]`` order, the fitted eta, and the thesis's values; the rewards of
+  the modules the task instructs are bold, as in the thesis.
+
+Outputs (``out/``): ``figure-4.4.png``, ``figure-4.4.csv`` (every plotted trajectory, long
+format: ``task, walker, subject, trial, walk, sample, x, z``), ``figure-4.4-parameters.csv``
+(per task and module: ours and the thesis's reward and discount) and ``figure-4.4.json``
+(settings, the fits, the scenes, per-walk outcomes).
+
+The pieces shared with Figure 4.5 and the demo live here: :func:`load_trials`,
+:func:`fit_tasks` / :class:`TaskFit`, :func:`agent_walks`, :func:`count_hits`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pmirl.data.io import read_trials
+from pmirl.data.trial import ReadReport, Trial
+from pmirl.domains.navigation import NavigationConfig, decisions
+from pmirl.domains.scenes import scene_from_trial
+from pmirl.experiments import _common
+from pmirl.experiments._common import spawn_seeds, to_jsonable, write_csv, write_json
+from pmirl.fit import METHODS
+from pmirl.model import ModularModel
+from pmirl.navigation_fit import fit_decisions, fit_summary, navigation_model
+from pmirl.simulate import SAMPLING, THESIS_PARAMETERS, ModelAgent, walk
+
+STEM = "figure-4.4"
+MODULE_NAMES = ("target", "obstacle", "path")
+TASK_NAMES = {
+    1: "path only",
+    2: "path + obstacle",
+    3: "path + target",
+    4: "path + target + obstacle",
+}
+TASK_MODULES = {
+    1: ("path",),
+    2: ("obstacle", "path"),
+    3: ("target", "path"),
+    4: ("target", "obstacle", "path"),
+}
+"""The modules each task instructs (thesis section 4.2); their rewards are bold in the caption."""
+TRAJECTORY_COLUMNS = ("task", "walker", "subject", "trial", "walk", "sample", "x", "z")
+PARAMETER_COLUMNS = (
+    "task", "module", "reward", "discount", "thesis_reward", "thesis_discount", "eta",
+    "n_decisions", "method",
+)
+
+
+@dataclass
+class Config:
+    """Settings of the Figure 4.4 reproduction (module docstring).
+
+    Attributes:
+        data: a folder (or file) readable by :func:`pmirl.data.io.read_trials`: the vr-walking
+            data, or a simulated study's ``vr-walking/`` or ``table/`` folder.
+        tasks: tasks to draw (None: every task in the data).
+        subjects: subjects to read (None: all).
+        drop_first / drop_last: cut-offs (None: the format's defaults, vr-walking 5 and 15).
+        navigation: how trajectories become decisions (the fit's and the agent's features).
+        method: optimizer of the pooled per-task fit, ``"cmaes"`` (the thesis) or ``"lbfgs"``.
+        fit_options: optimizer options (over :data:`pmirl.navigation_fit.DEFAULT_OPTIONS`).
+        seed: master seed (fits and walks).
+        sampling: the agent's action choice, ``"softmax"`` (fitted eta) or ``"greedy"``.
+        walks_per_trial: softmax walks per human trial of the scene (greedy: always 1).
+        max_steps_factor: an agent walk stops after this many times the human's steps.
+        scene_tolerance_m: how far waypoints and objects may differ in one scene.
+        scenes: per task, ``"subject/trial"`` of the trial to show (None: automatic).
+        dpi: resolution of the PNG.
+    """
+
+    data: Path
+    tasks: tuple[int, ...] | None = None
+    subjects: tuple[str, ...] | None = None
+    drop_first: int | None = None
+    drop_last: int | None = None
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    method: str = "cmaes"
+    fit_options: dict | None = None
+    seed: int = 0
+    sampling: str = "softmax"
+    walks_per_trial: int = 2
+    max_steps_factor: float = 2.0
+    scene_tolerance_m: float = 0.05
+    scenes: dict[int, str] | None = None
+    dpi: int = 120
+
+    def __post_init__(self) -> None:
+        self.data = Path(self.data)
+        if self.tasks is not None:
+            self.tasks = tuple(int(t) for t in self.tasks)
+        if self.subjects is not None:
+            self.subjects = tuple(str(s) for s in self.subjects)
+        check_common(self)
+        if self.scenes is not None:
+            self.scenes = {int(k): str(v) for k, v in self.scenes.items()}
+            bad = [v for v in self.scenes.values() if v.count("/") != 1]
+            if bad:
+                raise ValueError(f"Config: scenes must map task -> 'subject/trial', got {bad}")
+        if not self.scene_tolerance_m >= 0:
+            raise ValueError(
+                f"Config: scene_tolerance_m must be >= 0, got {self.scene_tolerance_m}"
+            )
+
+
+def check_common(config) -> None:
+    """Checks shared by the Figure 4.4 and 4.5 configs (method, sampling, walk counts)."""
+    if config.method not in METHODS:
+        raise ValueError(f"Config: method must be one of {METHODS}, got {config.method!r}")
+    if config.sampling not in SAMPLING:
+        raise ValueError(f"Config: sampling must be one of {SAMPLING}, got {config.sampling!r}")
+    if int(config.walks_per_trial) < 1:
+        raise ValueError(f"Config: walks_per_trial must be >= 1, got {config.walks_per_trial}")
+    if not config.max_steps_factor > 0:
+        raise ValueError(
+            f"Config: max_steps_factor must be positive, got {config.max_steps_factor}"
+        )
+    if not isinstance(config.navigation, NavigationConfig):
+        raise ValueError("Config: navigation must be a NavigationConfig")
+    if config.navigation.heading != "displacement":
+        raise ValueError(
+            "Config: the agent walks with the 'displacement' heading; navigation.heading must "
+            f"be 'displacement', got {config.navigation.heading!r}"
+        )
+
+
+# ----- data and fits --------------------------------------------------------------------------
+
+
+def load_trials(config) -> tuple[list[Trial], ReadReport]:
+    """The trials of ``config.data`` (its ``subjects``, ``tasks`` and cut-offs).
+
+    Raises:
+        ValueError: no trials were read.
+    """
+    trials, report = read_trials(
+        config.data,
+        subjects=config.subjects,
+        tasks=config.tasks,
+        drop_first=config.drop_first,
+        drop_last=config.drop_last,
+    )
+    if not trials:
+        raise ValueError(f"{config.data}: no trials read (subjects {config.subjects}, "
+                         f"tasks {config.tasks})")
+    return trials, report
+
+
+def tasks_in(trials: Sequence[Trial], tasks: Sequence[int] | None = None) -> list[int]:
+    """The tasks to process: ``tasks`` (checked against the trials) or every task present."""
+    present = sorted({t.task for t in trials})
+    if tasks is None:
+        return present
+    missing = [t for t in tasks if t not in present]
+    if missing:
+        raise ValueError(f"no trials of task(s) {missing}; the data have tasks {present}")
+    return sorted(int(t) for t in tasks)
+
+
+@dataclass
+class TaskFit:
+    """The pooled fit of one task: the model, its ``theta`` and the fit's summary.
+
+    Attributes:
+        task: the task.
+        model: the fitted model (:func:`pmirl.navigation_fit.navigation_model`).
+        theta: the fitted parameter vector.
+        summary: :func:`pmirl.navigation_fit.fit_summary` of the fit (normalised rewards,
+            discounts, eta, log likelihoods, optimizer details), JSON-ready.
+    """
+
+    task: int
+    model: ModularModel
+    theta: np.ndarray
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, task: int, summary: dict, model: ModularModel | None = None) -> TaskFit:
+        """A TaskFit from a fit summary (e.g. the ``"fit"`` entry of
+        :func:`pmirl.evaluate.evaluate_decisions`): ``theta`` is read from its ``parameters``."""
+        model = model or navigation_model()
+        params = summary["parameters"]
+        missing = [n for n in model.parameter_names if n not in params]
+        if missing:
+            raise ValueError(f"task {task}: the fit summary has no parameter(s) {missing}")
+        theta = np.array([params[n] for n in model.parameter_names], dtype=np.float64)
+        return cls(int(task), model, model.check_theta(theta), summary)
+
+    def vector(self, key: str) -> list[float]:
+        """``normalized_rewards`` or ``discounts`` in :data:`MODULE_NAMES` order."""
+        values = self.summary[key]
+        return [float(values[m]) for m in MODULE_NAMES]
+
+    @property
+    def eta(self) -> float:
+        return float(self.summary["eta"])
+
+    def agent(self) -> ModelAgent:
+        """The modular agent with these parameters (for :func:`pmirl.simulate.walk`)."""
+        return ModelAgent(self.model, self.theta)
+
+    def to_dict(self) -> dict:
+        thesis = THESIS_PARAMETERS.get(self.task)
+        return to_jsonable({
+            "task": self.task,
+            "normalized_rewards": self.vector("normalized_rewards"),
+            "discounts": self.vector("discounts"),
+            "eta": self.eta,
+            "thesis_normalized_rewards": None if thesis is None else list(thesis["rewards"]),
+            "thesis_discounts": None if thesis is None else list(thesis["discounts"]),
+            "modules": list(MODULE_NAMES),
+            "fit": self.summary,
+        })
+
+
+def fit_tasks(
+    trials: Sequence[Trial],
+    tasks: Sequence[int],
+    navigation: NavigationConfig | None = None,
+    method: str = "cmaes",
+    seed: int = 0,
+    options: dict | None = None,
+    advance: Callable[..., None] | None = None,
+) -> dict[int, TaskFit]:
+    """The pooled fit of each task (all subjects' decisions together, thesis Figure 4.4).
+
+    Args:
+        trials: the trials.
+        tasks: the tasks to fit.
+        navigation: the decisions' settings (default :class:`NavigationConfig`).
+        method: ``"cmaes"`` or ``"lbfgs"``.
+        seed: the optimizer's seed (the same for every task).
+        options: optimizer options.
+        advance: progress callback, called once per task.
+    """
+    navigation = navigation or NavigationConfig()
+    model = navigation_model()
+    out = {}
+    for task in tasks:
+        data, _ = decisions([t for t in trials if t.task == task], navigation)
+        result = fit_decisions(data, model, method=method, random_state=seed, **(options or {}))
+        out[int(task)] = TaskFit(int(task), model, result.params, fit_summary(result, data))
+        if advance:
+            advance()
+    return out
+
+
+# ----- walking and hits -----------------------------------------------------------------------
+
+
+def median_step(trial: Trial, min_step_m: float = 0.01) -> float:
+    """The trial's median step of at least ``min_step_m`` (the fit's ``step_length="median"``);
+    0.19 m (the real data's median) when the trial has no such step."""
+    steps = np.hypot(*np.diff(trial.position, axis=0).T)
+    steps = steps[steps >= min_step_m]
+    return float(np.median(steps)) if steps.size else 0.19
+
+
+def agent_walks(
+    human: Trial,
+    agent,
+    navigation: NavigationConfig,
+    sampling: str,
+    seeds: Sequence[int],
+    max_steps_factor: float = 2.0,
+    label: str = "agent",
+) -> list[Trial]:
+    """Walks of ``agent`` through a human trial's scene, one per seed.
+
+    Each walk starts at the trial's first sample (position and heading,
+    :func:`pmirl.domains.scenes.scene_from_trial`: the objects present there), steps the trial's
+    median step (:func:`median_step`) and stops at the end point or after
+    ``ceil(max_steps_factor * (human samples - 1))`` steps (at least 10).
+
+    Args:
+        human: the human trial whose scene is walked.
+        agent: anything :func:`pmirl.simulate.walk` accepts (``q_values`` / ``policy`` of
+            features).
+        navigation: the features' settings (the fit's).
+        sampling: ``"softmax"`` or ``"greedy"``.
+        seeds: one walk per seed.
+        max_steps_factor: the step limit relative to the human's steps.
+        label: the walks' ``subject`` label prefix.
+    """
+    scene = scene_from_trial(human)
+    step = median_step(human, navigation.min_step_m)
+    max_steps = max(10, int(math.ceil(max_steps_factor * (human.n_samples - 1))))
+    return [
+        walk(scene, agent, navigation, seed=int(s), max_steps=max_steps, sampling=sampling,
+             step_length=step, subject=f"{label}{human.subject}", trial=human.trial,
+             task=human.task)
+        for s in seeds
+    ]
+
+
+def count_hits(removed_at: np.ndarray, n_samples: int, include_after_last: bool = True) -> int:
+    """Objects hit (collected or walked into) during a trial, from their ``removed_at``.
+
+    An object counts when it is present at the first sample and gone later:
+    ``removed_at >= 1``. Objects already gone at the first sample (``removed_at == 0``: taken
+    before the kept samples, e.g. during the 5 samples the vr-walking reader drops) are not
+    part of the scene. ``removed_at == n_samples`` means "gone after the last kept sample"
+    (during the dropped last samples): counted when ``include_after_last`` (default), since
+    the agent walks all the way to the end point.
+
+    Args:
+        removed_at: ``[n]`` the first sample at which each object is gone, -1 never.
+        n_samples: the trial's number of samples.
+        include_after_last: count objects gone only after the last sample.
+    """
+    removed = np.asarray(removed_at, dtype=np.int64).reshape(-1)
+    upper = n_samples if include_after_last else n_samples - 1
+    return int(((removed >= 1) & (removed <= upper)).sum())
+
+
+def trial_hits(trial: Trial, include_after_last: bool = True) -> dict[str, int]:
+    """``targets_hit``, ``obstacles_hit`` (:func:`count_hits`) and the counts present at the
+    first sample (``n_targets``, ``n_obstacles``) of one trial."""
+    return {
+        "targets_hit": count_hits(trial.target_removed_at, trial.n_samples, include_after_last),
+        "obstacles_hit": count_hits(
+            trial.obstacle_removed_at, trial.n_samples, include_after_last
+        ),
+        "n_targets": int(trial.targets_present(0).sum()),
+        "n_obstacles": int(trial.obstacles_present(0).sum()),
+    }
+
+
+# ----- scenes ---------------------------------------------------------------------------------
+
+
+def _hausdorff(a: np.ndarray, b: np.ndarray) -> float:
+    if a.shape[0] == 0 and b.shape[0] == 0:
+        return 0.0
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return math.inf
+    d = np.hypot(*(a[:, None, :] - b[None, :, :]).transpose(2, 0, 1))
+    return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
+
+
+def same_scene(a: Trial, b: Trial, tolerance_m: float = 0.05) -> bool:
+    """Whether two trials walk the same scene: as many path waypoints, each within
+    ``tolerance_m``, and every target and obstacle of one within ``tolerance_m`` of one of the
+    other's (all objects listed in the trial, collected or not)."""
+    if a.path.shape != b.path.shape:
+        return False
+    if a.path.size and np.hypot(*(a.path - b.path).T).max() > tolerance_m:
+        return False
+    return (
+        _hausdorff(a.targets, b.targets) <= tolerance_m
+        and _hausdorff(a.obstacles, b.obstacles) <= tolerance_m
+    )
+
+
+def scene_groups(trials: Sequence[Trial], tolerance_m: float = 0.05) -> list[list[Trial]]:
+    """Trials grouped by scene (:func:`same_scene` with a group's first trial), in input order."""
+    groups: list[list[Trial]] = []
+    for trial in trials:
+        for group in groups:
+            if same_scene(group[0], trial, tolerance_m):
+                group.append(trial)
+                break
+        else:
+            groups.append([trial])
+    return groups
+
+
+def _natural(subject: str) -> tuple:
+    return (0, int(subject), "") if subject.isdigit() else (1, 0, subject)
+
+
+def _order(trials: Sequence[Trial]) -> list[Trial]:
+    return sorted(trials, key=lambda t: (_natural(t.subject), t.trial))
+
+
+def choose_scene(
+    trials: Sequence[Trial], tolerance_m: float = 0.05, pick: str | None = None
+) -> tuple[Trial, list[Trial]]:
+    """The representative trial of one task and every trial of its scene.
+
+    Without ``pick``: the scene walked by the most subjects (then the most trials, then the
+    earliest trial number); its representative is its first trial by subject and trial
+    number. With ``pick="subject/trial"``: that trial and the trials of its scene.
+
+    Raises:
+        ValueError: ``pick`` names no trial of ``trials``.
+    """
+    ordered = _order(trials)
+    groups = scene_groups(ordered, tolerance_m)
+    if pick is not None:
+        subject, number = pick.split("/")
+        for group in groups:
+            for t in group:
+                if t.subject == subject and str(t.trial) == number.strip():
+                    return t, [t] + [o for o in group if o is not t]
+        raise ValueError(f"no trial {pick!r} (subject/trial) among the task's trials")
+    best = min(groups, key=lambda g: (-len({t.subject for t in g}), -len(g), g[0].trial))
+    return best[0], best
+
+
+# ----- the figure -----------------------------------------------------------------------------
+
+
+def format_vector(values: Sequence[float], bold: Sequence[bool] | None = None) -> str:
+    """``[.035, -.017, .948]`` (the thesis's style, 3 decimals, no leading zero); entries with
+    ``bold`` True in mathtext bold."""
+    cells = []
+    for i, v in enumerate(values):
+        if v is None or not math.isfinite(v):
+            text = "nan"
+        else:
+            text = f"{v:.3f}".replace("0.", ".", 1) if abs(v) < 1 else f"{v:.3f}"
+            if text in ("-.000",):
+                text = ".000"
+        if bold is not None and bold[i]:
+            text = r"$\mathbf{" + text + "}$"
+        cells.append(text)
+    return "[" + ", ".join(cells) + "]"
+
+
+def caption(task: int, fit: TaskFit) -> str:
+    """The panel caption: task, our rewards (instructed modules bold), discounts, eta, and the
+    thesis's values."""
+    relevant = TASK_MODULES.get(task, ())
+    bold = [m in relevant for m in MODULE_NAMES]
+    lines = [
+        f"rewards {format_vector(fit.vector('normalized_rewards'), bold)}  "
+        f"discounts {format_vector(fit.vector('discounts'))}  η {fit.eta:.1f}"
+    ]
+    thesis = THESIS_PARAMETERS.get(task)
+    if thesis is not None:
+        lines.append(
+            f"thesis: rewards {format_vector(thesis['rewards'], bold)}  "
+            f"discounts {format_vector(thesis['discounts'])}"
+        )
+    return "\n".join(lines)
+
+
+def _extent(points: list[np.ndarray], margin: float = 0.3) -> tuple[tuple, tuple]:
+    allp = np.vstack([p.reshape(-1, 2) for p in points if p.size])
+    lo, hi = allp.min(axis=0) - margin, allp.max(axis=0) + margin
+    return (lo[0], hi[0]), (lo[1], hi[1])
+
+
+def plot_panel(ax, task: int, shown: Trial, humans: Sequence[Trial], agents: Sequence[Trial],
+               fit: TaskFit | None, sampling: str) -> None:
+    """One panel: the scene of ``shown``, human (black) and agent (green) trajectories."""
+    scene = scene_from_trial(shown)
+    ax.plot(scene.path[:, 0], scene.path[:, 1], color="0.6", lw=4, alpha=0.6,
+            solid_capstyle="round", zorder=1)
+    ax.plot(*scene.end, marker="*", color="0.35", ms=13, zorder=2, ls="none")
+    if len(scene.targets):
+        ax.scatter(scene.targets[:, 0], scene.targets[:, 1], s=70, color="tab:blue",
+                   edgecolor="navy", zorder=3)
+    if len(scene.obstacles):
+        ax.scatter(scene.obstacles[:, 0], scene.obstacles[:, 1], s=60, marker="s",
+                   color="tab:red", edgecolor="darkred", zorder=3)
+    for t in agents:
+        ax.plot(t.position[:, 0], t.position[:, 1], color="tab:green", lw=1.2, alpha=0.75,
+                zorder=4)
+    for t in humans:
+        ax.plot(t.position[:, 0], t.position[:, 1], color="black", lw=1.3, alpha=0.85, zorder=5)
+        ax.plot(*t.position[0], marker="o", color="black", ms=4, zorder=6)
+    xlim, ylim = _extent([scene.path, scene.targets, scene.obstacles]
+                         + [t.position for t in humans] + [t.position for t in agents])
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)" if fit is None else f"x (m)\n\n{caption(task, fit)}", fontsize=9)
+    ax.set_ylabel("z (m)")
+    subjects = sorted({t.subject for t in humans}, key=_natural)
+    plural = "s" if len(humans) != 1 else ""
+    title = (f"Task {task}: {TASK_NAMES.get(task, f'task {task}')}\n"
+             f"scene of subject {shown.subject}, trial {shown.trial}; {len(humans)} human "
+             f"trial{plural} (subject{'s' if len(subjects) > 1 else ''} {', '.join(subjects)}), "
+             f"{len(agents)} agent walk{'s' if len(agents) != 1 else ''}")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.2)
+
+
+def plot(panels: list[dict], sampling: str, path: Path, dpi: int = 120) -> Path:
+    """The 2 x 2 figure (fewer panels for fewer tasks), one :func:`plot_panel` per task."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    n = len(panels)
+    cols = 1 if n == 1 else 2
+    rows = int(math.ceil(n / cols))
+    fig = Figure(figsize=(7.2 * cols, 6.6 * rows + 0.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
+    for ax, panel in zip(axes, panels, strict=False):
+        plot_panel(ax, panel["task"], panel["shown"], panel["humans"], panel["agents"],
+                   panel["fit"], sampling)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    how = "softmax policy, fitted η" if sampling == "softmax" else "greedy (argmax Q)"
+    handles = [
+        Line2D([], [], color="black", lw=1.5, marker="o", ms=4, label="human trajectories"),
+        Line2D([], [], color="tab:green", lw=1.5,
+               label=f"modular agent, recovered parameters ({how})"),
+        Line2D([], [], color="tab:blue", marker="o", ls="none", ms=8, label="target"),
+        Line2D([], [], color="tab:red", marker="s", ls="none", ms=8, label="obstacle"),
+        Line2D([], [], color="0.6", lw=4, label="path"),
+        Line2D([], [], color="0.35", marker="*", ls="none", ms=12, label="end of path"),
+    ]
+    # The title rides on the legend: constrained layout stacks a suptitle and an outside
+    # legend on top of each other.
+    fig.legend(handles=handles, loc="outside upper center", ncol=3, fontsize=9, frameon=False,
+               title="Figure 4.4: human (black) and modular agent (green) trajectories per task;"
+                     " rewards normalised (Σ|r| = 1), [target, obstacle, path]; instructed "
+                     "modules bold", title_fontsize=10.5)
+    fig.get_layout_engine().set(h_pad=0.08, w_pad=0.08)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+def trajectory_rows(task: int, walker: str, trial: Trial, walk_index: int) -> list[dict]:
+    """Rows of :data:`TRAJECTORY_COLUMNS` for one trajectory."""
+    return [
+        {"task": task, "walker": walker, "subject": trial.subject, "trial": trial.trial,
+         "walk": walk_index, "sample": i, "x": float(x), "z": float(z)}
+        for i, (x, z) in enumerate(trial.position)
+    ]
+
+
+def parameter_rows(fits: dict[int, TaskFit], method: str) -> list[dict]:
+    """Rows of :data:`PARAMETER_COLUMNS`: per task and module, ours and the thesis's values."""
+    rows = []
+    for task, fit in sorted(fits.items()):
+        thesis = THESIS_PARAMETERS.get(task)
+        rewards, discounts = fit.vector("normalized_rewards"), fit.vector("discounts")
+        for i, module in enumerate(MODULE_NAMES):
+            rows.append({
+                "task": task, "module": module, "reward": rewards[i], "discount": discounts[i],
+                "thesis_reward": None if thesis is None else thesis["rewards"][i],
+                "thesis_discount": None if thesis is None else thesis["discounts"][i],
+                "eta": fit.eta, "n_decisions": fit.summary.get("n_decisions"), "method": method,
+            })
+    return rows
+
+
+def n_steps(config: Config, trials: Sequence[Trial], fits: dict | None = None) -> int:
+    """Progress steps of :func:`run`: one per fit still to make, one per task's walks."""
+    tasks = tasks_in(trials, config.tasks)
+    return (0 if fits else len(tasks)) + len(tasks)
+
+
+def run(
+    config: Config,
+    out: Path | str,
+    progress: bool = True,
+    *,
+    trials: Sequence[Trial] | None = None,
+    fits: dict[int, TaskFit] | None = None,
+    advance: Callable[..., None] | None = None,
+) -> dict:
+    """Draw Figure 4.4 and write ``figure-4.4.{png,csv,json}`` and ``figure-4.4-parameters.csv``.
+
+    Args:
+        config: the settings.
+        out: output folder (created).
+        progress: show a rich progress bar (ignored when ``advance`` is given).
+        trials: the trials, if already read (default: :func:`load_trials` of ``config``).
+        fits: per task, the pooled fits, if already made (default: :func:`fit_tasks`).
+        advance: an outer progress callback (:func:`n_steps` calls) instead of a bar.
+
+    Returns:
+        The JSON content: ``config``, ``tasks`` (per task: the fit with the thesis's values,
+        the scene shown, the human trials and the agent walks' outcomes), ``wall_time_s`` and
+        ``files``.
+    """
+    start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    read_report = None
+    if trials is None:
+        trials, read_report = load_trials(config)
+    tasks = tasks_in(trials, config.tasks)
+    seeds = spawn_seeds(config.seed, 1 + len(tasks))
+    with _common.progress(n_steps(config, trials, fits), "Figure 4.4",
+                          progress and advance is None) as bar:
+        step = advance or bar
+        if fits is None:
+            step(0, description=f"Figure 4.4: fitting {len(tasks)} tasks ({config.method})")
+            fits = fit_tasks(trials, tasks, config.navigation, config.method, seeds[0],
+                             config.fit_options, advance=step)
+        missing = [t for t in tasks if t not in fits]
+        if missing:
+            raise ValueError(f"no fit given for task(s) {missing}")
+        panels, rows, summary = [], [], {}
+        for i, task in enumerate(tasks):
+            step(0, description=f"Figure 4.4: task {task} walks")
+            of_task = [t for t in trials if t.task == task]
+            pick = (config.scenes or {}).get(task)
+            shown, humans = choose_scene(of_task, config.scene_tolerance_m, pick)
+            n_walks = 1 if config.sampling == "greedy" else int(config.walks_per_trial)
+            walk_seeds = spawn_seeds(seeds[1 + i], len(humans) * n_walks)
+            agent = fits[task].agent()
+            agents = []
+            for j, human in enumerate(humans):
+                agents += agent_walks(human, agent, config.navigation, config.sampling,
+                                      walk_seeds[j * n_walks:(j + 1) * n_walks],
+                                      config.max_steps_factor)
+            panels.append({"task": task, "shown": shown, "humans": humans, "agents": agents,
+                           "fit": fits[task]})
+            for h in humans:
+                rows += trajectory_rows(task, "human", h, 0)
+            for j, a in enumerate(agents):
+                rows += trajectory_rows(task, "agent", a, j % n_walks)
+            summary[str(task)] = {
+                **fits[task].to_dict(),
+                "scene": {"subject": shown.subject, "trial": shown.trial,
+                          "source": shown.source},
+                "human_trials": [
+                    {"subject": h.subject, "trial": h.trial, "n_samples": h.n_samples,
+                     **trial_hits(h)} for h in humans
+                ],
+                "agent_walks": [
+                    {"subject": a.subject, "trial": a.trial, "walk": j % n_walks,
+                     "n_steps": a.meta["n_steps"], "reached_end": a.meta["reached_end"],
+                     "step_length": a.meta["step_length"], **trial_hits(a)}
+                    for j, a in enumerate(agents)
+                ],
+            }
+            step()
+    files = {
+        "png": str(plot(panels, config.sampling, out / f"{STEM}.png", config.dpi)),
+        "csv": str(write_csv(out / f"{STEM}.csv", rows, TRAJECTORY_COLUMNS)),
+        "parameters_csv": str(write_csv(out / f"{STEM}-parameters.csv",
+                                        parameter_rows({t: fits[t] for t in tasks},
+                                                       config.method), PARAMETER_COLUMNS)),
+        "json": str(out / f"{STEM}.json"),
+    }
+    result = {
+        "experiment": STEM,
+        "config": to_jsonable(dataclasses.asdict(config)),
+        "read_report": None if read_report is None else read_report.summary(),
+        "sampling": config.sampling,
+        "modules": list(MODULE_NAMES),
+        "tasks": summary,
+        "wall_time_s": time.perf_counter() - start,
+        "files": list(files.values()),
+    }
+    write_json(out / f"{STEM}.json", result)
+    return result

@@ -1,0 +1,513 @@
+"""Thesis Figure 4.5: targets hit and obstacles hit per trial, humans against agents, per task.
+
+Section 4.2: "The number of targets hit should be large, and the number of obstacles hit should
+be small, when the corresponding module is active." For every human trial of a task, each agent
+walks the same scene (:func:`pmirl.experiments.figure_4_4.agent_walks`: from the human's first
+kept position and heading, at the human's median step, until the end point or
+``max_steps_factor`` times the human's steps) and its hits are counted the same way as the
+human's.
+
+Walkers:
+
+- ``human``: the trials as read.
+- ``modular``: the modular agent with the task's pooled fit (thesis Figure 4.4 parameters,
+  :func:`pmirl.experiments.figure_4_4.fit_tasks`); ``sampling="softmax"`` (default) samples
+  its policy with the fitted eta, ``walks_per_trial`` seeds per trial; ``"greedy"`` walks once.
+- ``reflex``: :class:`pmirl.baselines.agents.ReflexAgent` (towards the nearest target or away
+  from the nearest obstacle, whichever is closer; the path when neither is present), greedy by
+  default (``reflex_sampling``): the thesis's reflex agent "greedily chases", and its
+  maximum-likelihood eta on the real task-1 decisions is 0, which would make a softmax reflex
+  walker a random one. :func:`pmirl.simulate.walk` hands an agent only the fit's
+  :class:`pmirl.features.Features`, while ``ReflexAgent`` needs
+  :class:`pmirl.domains.navigation.NavigationDecisions` (the distances from the *current*
+  position); :class:`ReflexWalker` recovers them exactly from the action outcomes
+  (:func:`current_distance_from_outcomes`).
+- ``random``: :class:`pmirl.baselines.agents.RandomAgent`, uniform over the 7 actions. It
+  rarely reaches the end, so its counts grow with the step limit (``max_steps_factor``).
+
+Hits (:func:`pmirl.experiments.figure_4_4.count_hits`): an object counts when it is present at
+the trial's first sample and gone later (``removed_at >= 1``), including objects gone only
+after the last kept sample (``removed_at == n_samples``: during the samples the vr-walking
+reader drops at the end) unless ``count_after_last=False``. Objects gone before the first kept
+sample are not part of the scene for anyone (the agents' scene holds the objects present
+there). A target disappears when collected; an obstacle when walked into (within 0.25 m and
+0.22 m of a sample, the contact radii that reproduce the real data,
+:mod:`pmirl.domains.scenes`); in the real data obstacles vanish mostly in the tasks where they
+were to be ignored.
+
+Intervals: per trial, an agent's count is the mean over its walks; the interval of the mean
+over trials is a percentile bootstrap over trials (``n_bootstrap`` resamples, seeded), at
+``level`` (default 95%).
+
+Outputs (``out/``): ``figure-4.5.png``, ``figure-4.5.csv`` (per task, walker and measure:
+mean, interval, trials), ``figure-4.5-trials.csv`` (every walk: subject, trial, task, walker,
+walk, counts, steps, end reached) and ``figure-4.5.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pmirl.baselines.agents import RandomAgent, ReflexAgent, softmax_policy
+from pmirl.data.trial import Trial
+from pmirl.domains.navigation import NavigationConfig, NavigationDecisions
+from pmirl.experiments import _common
+from pmirl.experiments._common import (
+    fmt,
+    markdown_table,
+    spawn_seeds,
+    to_jsonable,
+    write_csv,
+    write_json,
+)
+from pmirl.experiments.figure_4_4 import (
+    TASK_NAMES,
+    TaskFit,
+    agent_walks,
+    check_common,
+    fit_tasks,
+    load_trials,
+    median_step,
+    tasks_in,
+    trial_hits,
+)
+from pmirl.features import Demonstrations, Features
+from pmirl.simulate import SAMPLING
+
+STEM = "figure-4.5"
+AGENTS = ("modular", "reflex", "random")
+WALKERS = ("human",) + AGENTS
+MEASURES = ("targets_hit", "obstacles_hit")
+MEASURE_LABELS = {"targets_hit": "targets hit per trial",
+                  "obstacles_hit": "obstacles hit per trial"}
+WALKER_LABELS = {
+    "human": "humans",
+    "modular": "modular agent (recovered parameters)",
+    "reflex": "Reflex agent",
+    "random": "Random agent",
+}
+WALKER_COLORS = {"human": "black", "modular": "tab:green", "reflex": "tab:orange",
+                 "random": "0.6"}
+SUMMARY_COLUMNS = ("task", "walker", "measure", "mean", "ci_low", "ci_high", "n_trials",
+                   "n_walks", "reached_end_share", "mean_steps")
+TRIAL_COLUMNS = ("task", "walker", "subject", "trial", "walk", "targets_hit", "obstacles_hit",
+                 "n_targets", "n_obstacles", "n_steps", "reached_end", "step_length")
+
+
+@dataclass
+class Config:
+    """Settings of the Figure 4.5 reproduction (module docstring).
+
+    Attributes:
+        data: a folder (or file) readable by :func:`pmirl.data.io.read_trials`.
+        tasks: tasks to include (None: every task in the data).
+        subjects: subjects to read (None: all).
+        drop_first / drop_last: cut-offs (None: the format's defaults).
+        navigation: the decisions' and the agents' feature settings.
+        method: optimizer of the pooled per-task fit (``"cmaes"``, the thesis, or ``"lbfgs"``).
+        fit_options: optimizer options.
+        seed: master seed (fits, walks, bootstrap).
+        agents: which of :data:`AGENTS` walk.
+        sampling: the modular agent's action choice, ``"softmax"`` or ``"greedy"``.
+        reflex_sampling: the Reflex agent's, ``"greedy"`` (default) or ``"softmax"`` (with its
+            maximum-likelihood eta on the task's human decisions).
+        reflex_reaction_distance_m: :class:`ReflexAgent` ``reaction_distance_m`` (None: the
+            thesis's wording, always react to the closer object).
+        walks_per_trial: walks per human trial of each stochastic agent (greedy: 1).
+        max_steps_factor: an agent walk stops after this many times the human's steps.
+        count_after_last: count objects gone only after the last kept sample (module docstring).
+        n_bootstrap: bootstrap resamples of the intervals.
+        level: coverage of the intervals.
+        dpi: resolution of the PNG.
+    """
+
+    data: Path
+    tasks: tuple[int, ...] | None = None
+    subjects: tuple[str, ...] | None = None
+    drop_first: int | None = None
+    drop_last: int | None = None
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    method: str = "cmaes"
+    fit_options: dict | None = None
+    seed: int = 0
+    agents: tuple[str, ...] = AGENTS
+    sampling: str = "softmax"
+    reflex_sampling: str = "greedy"
+    reflex_reaction_distance_m: float | None = None
+    walks_per_trial: int = 2
+    max_steps_factor: float = 2.0
+    count_after_last: bool = True
+    n_bootstrap: int = 2000
+    level: float = 0.95
+    dpi: int = 120
+
+    def __post_init__(self) -> None:
+        self.data = Path(self.data)
+        if self.tasks is not None:
+            self.tasks = tuple(int(t) for t in self.tasks)
+        if self.subjects is not None:
+            self.subjects = tuple(str(s) for s in self.subjects)
+        self.agents = tuple(self.agents)
+        check_common(self)
+        unknown = [a for a in self.agents if a not in AGENTS]
+        if unknown:
+            raise ValueError(f"Config: unknown agent(s) {unknown}; choose from {AGENTS}")
+        if self.reflex_sampling not in SAMPLING:
+            raise ValueError(
+                f"Config: reflex_sampling must be one of {SAMPLING}, got {self.reflex_sampling!r}"
+            )
+        if self.n_bootstrap < 1:
+            raise ValueError(f"Config: n_bootstrap must be >= 1, got {self.n_bootstrap}")
+        if not 0.0 < self.level < 1.0:
+            raise ValueError(f"Config: level must lie in (0, 1), got {self.level}")
+
+
+# ----- the Reflex agent as a walker -----------------------------------------------------------
+
+
+def current_distance_from_outcomes(
+    features: Features, angles_deg: np.ndarray, step_length: float | np.ndarray
+) -> np.ndarray:
+    """``[N, K]`` distance from the current position to each object, from the action outcomes.
+
+    Action ``a`` leads to ``p + s u_a`` (``u_a`` the unit vector at angle ``theta_a`` from the
+    heading), so ``d_a^2 = |p - o|^2 + s^2 + 2 s u_a . (p - o)``: linear in
+    ``(|p - o|^2, w_forward, w_right)`` with ``w = p - o`` in the heading's frame. Least squares
+    over the actions (at least 3 distinct directions) gives ``|p - o|`` exactly for exact
+    outcome distances. Absent objects get 0.
+
+    Args:
+        features: ``distance [N, A, K]`` from the outcomes of the actions.
+        angles_deg: ``[A]`` the action angles.
+        step_length: the step of the outcomes, scalar or ``[N]``.
+
+    Raises:
+        ValueError: fewer than 3 distinct action directions (the distance is not determined).
+    """
+    angles = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    n, a, _ = features.distance.shape
+    if angles.shape != (a,):
+        raise ValueError(f"angles_deg has {angles.size} entries for {a} actions")
+    step = np.broadcast_to(np.asarray(step_length, dtype=np.float64), (n,))
+    basis = np.stack([np.ones(a), 2 * np.cos(angles), 2 * np.sin(angles)], axis=1)  # [A, 3]
+    if np.linalg.matrix_rank(basis) < 3:
+        raise ValueError(
+            "the current distance needs at least 3 distinct action directions, got angles "
+            f"{np.rad2deg(angles).tolist()}"
+        )
+    # d^2 - s^2 = c + s * (2 cos, 2 sin) . w: scale the w columns by s; one pseudo-inverse
+    # per distinct step length (a walk has one).
+    y = features.distance**2 - (step**2)[:, None, None]  # [N, A, K]
+    out = np.zeros((n, features.n_objects))
+    for s in np.unique(step):
+        rows = np.flatnonzero(step == s)
+        inverse = np.linalg.pinv(basis * np.array([1.0, s, s]))  # [3, A]
+        c = np.einsum("a,nak->nk", inverse[0], y[rows])
+        out[rows] = np.sqrt(np.maximum(c, 0.0))
+    return np.where(features.present, out, 0.0)
+
+
+class ReflexWalker:
+    """A :class:`ReflexAgent` that :func:`pmirl.simulate.walk` can run (Features in, Q out).
+
+    Builds the :class:`NavigationDecisions` the Reflex agent needs from the walk's features: the
+    current distances from :func:`current_distance_from_outcomes`, the walk's step length and
+    the action angles (positions, headings and turns, which the Reflex agent does not use, are
+    placeholders).
+
+    Args:
+        reflex: the Reflex agent (its ``eta_used`` is the softmax confidence).
+        navigation: the features' settings (for the action angles).
+        step_length: the walk's step in metres.
+    """
+
+    def __init__(self, reflex: ReflexAgent, navigation: NavigationConfig,
+                 step_length: float) -> None:
+        if not step_length > 0:
+            raise ValueError(f"step_length must be positive, got {step_length}")
+        self.reflex = reflex
+        self.angles_deg = navigation.actions.angles_deg
+        self.step_length = float(step_length)
+
+    def decisions(self, features: Features) -> NavigationDecisions:
+        """The Reflex agent's view of ``features`` (class docstring)."""
+        n = features.n_decisions
+        current = current_distance_from_outcomes(features, self.angles_deg, self.step_length)
+        zeros = np.zeros(n)
+        return NavigationDecisions(
+            demos=Demonstrations(features, np.zeros(n, dtype=np.int64)),
+            position=np.zeros((n, 2)),
+            heading_deg=zeros,
+            observed_turn_deg=zeros,
+            step_length=np.full(n, self.step_length),
+            observed_step_m=np.full(n, self.step_length),
+            current_distance=current,
+            path_point=np.full((n, 2), np.nan),
+            sample=np.zeros(n, dtype=np.int64),
+            angles_deg=self.angles_deg,
+        )
+
+    def q_values(self, features: Features) -> np.ndarray:
+        """The Reflex scores ``[N, A]``."""
+        return self.reflex.q_values(self.decisions(features))
+
+    def policy(self, features: Features) -> np.ndarray:
+        """``softmax(eta * scores)`` (the Reflex agent's policy)."""
+        return softmax_policy(self.q_values(features), self.reflex.eta_used)
+
+
+# ----- intervals and summaries ----------------------------------------------------------------
+
+
+def bootstrap_interval(
+    values: Sequence[float], level: float = 0.95, n_bootstrap: int = 2000,
+    rng: np.random.Generator | int = 0,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values`` (resampling the values).
+
+    Returns ``(nan, nan)`` for no values; a single value gives a zero-width interval.
+    """
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if x.size == 0:
+        return float("nan"), float("nan")
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    means = x[rng.integers(0, x.size, size=(int(n_bootstrap), x.size))].mean(axis=1)
+    alpha = (1.0 - level) / 2.0
+    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
+    return float(lo), float(hi)
+
+
+def summarize(records: list[dict], tasks: Sequence[int], walkers: Sequence[str], level: float,
+              n_bootstrap: int, seed: int) -> list[dict]:
+    """Rows of :data:`SUMMARY_COLUMNS`: per task, walker and measure, the mean over trials of
+    the per-trial count (mean over walks) and its bootstrap interval."""
+    rows = []
+    seeds = spawn_seeds(seed, len(tasks) * len(walkers) * len(MEASURES))
+    k = 0
+    for task in tasks:
+        for walker in walkers:
+            mine = [r for r in records if r["task"] == task and r["walker"] == walker]
+            trials = sorted({(r["subject"], r["trial"]) for r in mine})
+            for measure in MEASURES:
+                per_trial = [
+                    float(np.mean([r[measure] for r in mine
+                                   if (r["subject"], r["trial"]) == key]))
+                    for key in trials
+                ]
+                lo, hi = bootstrap_interval(per_trial, level, n_bootstrap, seeds[k])
+                k += 1
+                rows.append({
+                    "task": task, "walker": walker, "measure": measure,
+                    "mean": float(np.mean(per_trial)) if per_trial else float("nan"),
+                    "ci_low": lo, "ci_high": hi, "n_trials": len(per_trial),
+                    "n_walks": len(mine),
+                    "reached_end_share": (float(np.mean([bool(r["reached_end"]) for r in mine]))
+                                          if mine and walker != "human" else None),
+                    "mean_steps": float(np.mean([r["n_steps"] for r in mine])) if mine else None,
+                })
+    return rows
+
+
+def hits_table(rows: list[dict]) -> str:
+    """A Markdown table: per task and walker, targets and obstacles hit (mean [interval])."""
+    tasks = sorted({r["task"] for r in rows})
+    walkers = [w for w in WALKERS if any(r["walker"] == w for r in rows)]
+    out = []
+    for task in tasks:
+        for walker in walkers:
+            cells = []
+            for measure in MEASURES:
+                r = next(r for r in rows if r["task"] == task and r["walker"] == walker
+                         and r["measure"] == measure)
+                cells.append(f"{fmt(r['mean'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]")
+            first = next(r for r in rows if r["task"] == task and r["walker"] == walker)
+            end = first["reached_end_share"]
+            out.append([f"{task}: {TASK_NAMES.get(task, '')}", walker, *cells,
+                        str(first["n_trials"]), "—" if end is None else f"{end:.0%}"])
+    return markdown_table(out, ["task", "walker", "targets hit", "obstacles hit", "trials",
+                                "agent reached end"])
+
+
+# ----- the figure -----------------------------------------------------------------------------
+
+
+def plot(rows: list[dict], config: Config, path: Path) -> Path:
+    """Two panels (targets hit, obstacles hit): grouped bars per task, one per walker, with the
+    bootstrap intervals."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    tasks = sorted({r["task"] for r in rows})
+    walkers = [w for w in WALKERS if any(r["walker"] == w for r in rows)]
+    fig = Figure(figsize=(max(8.0, 0.75 * len(tasks) * len(walkers) + 1.5), 5.2),
+                 layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    width = 0.8 / len(walkers)
+    x = np.arange(len(tasks))
+    for ax, measure in zip(axes, MEASURES, strict=True):
+        for j, walker in enumerate(walkers):
+            mine = [next(r for r in rows if r["task"] == t and r["walker"] == walker
+                         and r["measure"] == measure) for t in tasks]
+            mean = np.array([r["mean"] for r in mine], dtype=float)
+            err = np.array([[r["mean"] - r["ci_low"] for r in mine],
+                            [r["ci_high"] - r["mean"] for r in mine]], dtype=float)
+            ax.bar(x + (j - (len(walkers) - 1) / 2) * width, mean, width * 0.95,
+                   yerr=np.maximum(err, 0.0), capsize=3, color=WALKER_COLORS[walker],
+                   edgecolor="black", linewidth=0.5, label=WALKER_LABELS[walker],
+                   error_kw={"elinewidth": 1.0, "ecolor": "0.2"})
+        ax.set_xticks(x)
+        ax.set_xticklabels([f"task {t}\n{TASK_NAMES.get(t, '')}" for t in tasks], fontsize=8.5)
+        ax.set_ylabel(MEASURE_LABELS[measure])
+        ax.set_title(MEASURE_LABELS[measure].capitalize(), fontsize=10)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.set_axisbelow(True)
+    handles, labels = axes[0].get_legend_handles_labels()
+    how = "softmax, fitted η" if config.sampling == "softmax" else "greedy"
+    fig.legend(handles, labels, loc="outside upper center", ncol=len(walkers), fontsize=8.5,
+               frameon=False, title_fontsize=10,
+               title=f"Figure 4.5: targets and obstacles hit per trial (mean, {config.level:.0%} "
+                     "bootstrap interval over trials)\nagents walk the humans' scenes (modular: "
+                     f"{how}; Reflex: {config.reflex_sampling}; Random: uniform)")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=config.dpi)
+    return path
+
+
+# ----- the experiment -------------------------------------------------------------------------
+
+
+def _record(task: int, walker: str, human: Trial, walk_index: int, trial: Trial,
+            count_after_last: bool) -> dict:
+    hits = trial_hits(trial, count_after_last)
+    return {
+        "task": task, "walker": walker, "subject": human.subject, "trial": human.trial,
+        "walk": walk_index, **hits,
+        "n_steps": trial.meta.get("n_steps", trial.n_samples - 1),
+        "reached_end": trial.meta.get("reached_end"),
+        "step_length": trial.meta.get("step_length", median_step(trial)),
+    }
+
+
+def n_steps(config: Config, trials: Sequence[Trial], fits: dict | None = None) -> int:
+    """Progress steps of :func:`run`: one per fit still to make, one per human trial."""
+    tasks = tasks_in(trials, config.tasks)
+    need_fit = "modular" in config.agents and not fits
+    return (len(tasks) if need_fit else 0) + sum(1 for t in trials if t.task in tasks)
+
+
+def run(
+    config: Config,
+    out: Path | str,
+    progress: bool = True,
+    *,
+    trials: Sequence[Trial] | None = None,
+    fits: dict[int, TaskFit] | None = None,
+    advance: Callable[..., None] | None = None,
+) -> dict:
+    """Count hits and draw Figure 4.5; write ``figure-4.5.{png,csv,json}`` and
+    ``figure-4.5-trials.csv``.
+
+    Args:
+        config: the settings.
+        out: output folder (created).
+        progress: show a rich progress bar (ignored when ``advance`` is given).
+        trials: the trials, if already read (default: read ``config.data``).
+        fits: per task, the pooled fits, if already made (default: fitted here).
+        advance: an outer progress callback (:func:`n_steps` calls) instead of a bar.
+
+    Returns:
+        The JSON content: ``config``, ``summary`` (rows of :data:`SUMMARY_COLUMNS`), ``table``
+        (Markdown), ``records`` (every walk), ``reflex_eta`` (per task, when softmax),
+        ``wall_time_s`` and ``files``.
+    """
+    from pmirl.domains.navigation import decisions
+
+    start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    read_report = None
+    if trials is None:
+        trials, read_report = load_trials(config)
+    tasks = tasks_in(trials, config.tasks)
+    seeds = spawn_seeds(config.seed, 3)
+    records: list[dict] = []
+    reflex_eta: dict[str, float] = {}
+    with _common.progress(n_steps(config, trials, fits), "Figure 4.5",
+                          progress and advance is None) as bar:
+        step = advance or bar
+        if "modular" in config.agents and fits is None:
+            step(0, description=f"Figure 4.5: fitting {len(tasks)} tasks ({config.method})")
+            fits = fit_tasks(trials, tasks, config.navigation, config.method, seeds[0],
+                             config.fit_options, advance=step)
+        if "modular" in config.agents:
+            missing = [t for t in tasks if t not in fits]
+            if missing:
+                raise ValueError(f"no fit given for task(s) {missing}")
+        walk_seed_of_task = dict(zip(tasks, spawn_seeds(seeds[1], len(tasks)), strict=True))
+        for task in tasks:
+            step(0, description=f"Figure 4.5: task {task} walks")
+            humans = [t for t in trials if t.task == task]
+            reflex = ReflexAgent(reaction_distance_m=config.reflex_reaction_distance_m)
+            if "reflex" in config.agents and config.reflex_sampling == "softmax":
+                reflex.fit(decisions(humans, config.navigation)[0])
+                reflex_eta[str(task)] = reflex.eta_used
+            modular = fits[task].agent() if "modular" in config.agents else None
+            trial_seeds = spawn_seeds(walk_seed_of_task[task], len(humans))
+            for human, trial_seed in zip(humans, trial_seeds, strict=True):
+                records.append(_record(task, "human", human, 0, human, config.count_after_last))
+                agent_seeds = spawn_seeds(trial_seed, len(AGENTS))
+                for name, agent_seed in zip(AGENTS, agent_seeds, strict=True):
+                    if name not in config.agents:
+                        continue
+                    sampling = {"modular": config.sampling, "reflex": config.reflex_sampling,
+                                "random": "softmax"}[name]
+                    agent = {
+                        "modular": modular,
+                        "reflex": ReflexWalker(reflex, config.navigation,
+                                               median_step(human, config.navigation.min_step_m)),
+                        "random": RandomAgent(),
+                    }[name]
+                    n = 1 if sampling == "greedy" else int(config.walks_per_trial)
+                    walks = agent_walks(human, agent, config.navigation, sampling,
+                                        spawn_seeds(agent_seed, n), config.max_steps_factor,
+                                        label=name)
+                    records += [_record(task, name, human, j, w, config.count_after_last)
+                                for j, w in enumerate(walks)]
+                step()
+    walkers = [w for w in WALKERS if w == "human" or w in config.agents]
+    rows = summarize(records, tasks, walkers, config.level, config.n_bootstrap, seeds[2])
+    table = hits_table(rows)
+    files = [
+        str(plot(rows, config, out / f"{STEM}.png")),
+        str(write_csv(out / f"{STEM}.csv", rows, SUMMARY_COLUMNS)),
+        str(write_csv(out / f"{STEM}-trials.csv", records, TRIAL_COLUMNS)),
+        str(out / f"{STEM}.json"),
+    ]
+    result = {
+        "experiment": STEM,
+        "config": to_jsonable(dataclasses.asdict(config)),
+        "read_report": None if read_report is None else read_report.summary(),
+        "hit_definition": (
+            "an object present at the trial's first sample and gone later (removed_at >= 1"
+            + ("" if config.count_after_last else ", < n_samples") + ")"
+        ),
+        "interval": f"percentile bootstrap over trials, {config.n_bootstrap} resamples, "
+                    f"{config.level:.0%}",
+        "summary": rows,
+        "table": table,
+        "reflex_eta": reflex_eta,
+        "fits": {str(t): fits[t].to_dict() for t in tasks} if fits else {},
+        "records": records,
+        "wall_time_s": time.perf_counter() - start,
+        "files": files,
+    }
+    write_json(out / f"{STEM}.json", result)
+    return result

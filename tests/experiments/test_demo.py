@@ -1,0 +1,145 @@
+"""Tests for pmirl.experiments.demo (``pmirl demo``): the whole pipeline, end to end, quick."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from pmirl.data.io import read_trials
+from pmirl.experiments.demo import (
+    Config,
+    recovery_rows,
+    recovery_summary,
+    roundtrip_check,
+    run,
+    truth_by_task,
+)
+from pmirl.experiments.figure_4_4 import TASK_NAMES, TaskFit
+from pmirl.navigation_fit import navigation_model
+from pmirl.simulate import THESIS_PARAMETERS
+
+
+@pytest.fixture(scope="module")
+def quick_demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    return out, run(Config(quick=True, seed=1), out, progress=False)
+
+
+def test_quick_demo_runs_end_to_end(quick_demo):
+    out, result = quick_demo
+    report = (out / "report.md").read_text()
+    truth = json.loads((out / "data" / "truth.json").read_text())
+    # the study was written in both formats and read back
+    assert (out / "data" / "table" / "samples.csv").is_file()
+    assert any((out / "data" / "vr-walking").rglob("*.data"))
+    trials, _ = read_trials(out / "data" / "table")
+    assert len(trials) == 4  # 1 subject x 1 trial x 4 tasks
+    assert result["data"]["roundtrip"]["unmatched"] == 0
+    assert result["data"]["roundtrip"]["max_position_difference_m"] <= 0.0005 + 1e-12
+    # every task, the true and recovered parameters, and the figures are in the report
+    for task, name in TASK_NAMES.items():
+        assert f"{task}: {name}" in report
+        true = truth["subjects"]["1"][str(task)]
+        for value in true["normalized_rewards"] + true["discounts"]:
+            assert f"{value:.3f}" in report
+        fit = result["fits"][str(task)]
+        for value in fit["normalized_rewards"]:
+            assert f"{value:.3f}" in report
+    assert "true reward" in report and "recovered reward" in report
+    assert "Recovery error" in report
+    for link in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
+        assert not link.startswith("/"), f"image link {link} is not relative"
+        assert (out / link).is_file()
+    assert {"figure-4.4/figure-4.4.png", "figure-4.5/figure-4.5.png"} <= set(
+        re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report))
+    # the agents' table (modular vs Reflex vs Random)
+    for agent in ("modular", "reflex", "random"):
+        assert f"| {agent} |" in report
+    saved = json.loads((out / "demo.json").read_text())
+    assert saved["reference"]["label"] == "true"
+    assert len(saved["recovery"]["rows"]) == 12
+    assert all(str(f) in saved["files"] for f in (out / "report.md", out / "demo.json"))
+
+
+def test_recovery_rows_use_the_truth(quick_demo):
+    out, result = quick_demo
+    truth = json.loads((out / "data" / "truth.json").read_text())
+    for row in result["recovery"]["rows"]:
+        true = truth["subjects"]["1"][str(row["task"])]
+        i = ("target", "obstacle", "path").index(row["module"])
+        assert row["reference_reward"] == pytest.approx(true["normalized_rewards"][i])
+        assert row["reward_error"] == pytest.approx(row["reward"] - true["normalized_rewards"][i])
+        assert row["identifiable"] == (abs(true["normalized_rewards"][i]) >= 0.05)
+
+
+def test_demo_on_given_data_uses_its_truth_or_the_thesis(quick_demo, tmp_path):
+    out, _ = quick_demo
+    # a simulated study's root folder: its truth is found and shown
+    result = run(Config(data=out / "data", quick=True, tasks=(4,)), tmp_path / "a",
+                 progress=False)
+    assert result["reference"]["label"] == "true"
+    assert result["data"]["read_from"].endswith("table")
+    # the vr-walking copy alone (no truth next to it): the thesis's values instead
+    alone = tmp_path / "alone" / "vr-walking"
+    shutil.copytree(out / "data" / "vr-walking", alone)
+    result = run(Config(data=alone, quick=True, tasks=(3, 4)), tmp_path / "b", progress=False)
+    report = (tmp_path / "b" / "report.md").read_text()
+    assert result["reference"]["label"] == "thesis"
+    assert "thesis reward" in report and "ours − thesis" in report
+    assert set(result["fits"]) == {"3", "4"}
+    assert result["recovery"]["rows"][0]["reference_reward"] == THESIS_PARAMETERS[3]["rewards"][0]
+
+
+def test_recovery_summary_known_numbers():
+    model = navigation_model()
+    theta = model.pack(rewards=[30.0, -10.0, 60.0], discounts=[0.2, 0.5, 0.8])
+    summary = {"normalized_rewards": {"target": 0.3, "obstacle": -0.1, "path": 0.6},
+               "discounts": {"target": 0.2, "obstacle": 0.5, "path": 0.8}, "eta": 100.0,
+               "at_bounds": []}
+    fits = {1: TaskFit(1, model, theta, summary)}
+    reference = {1: {"normalized_rewards": [0.0, -0.2, 0.8], "discounts": [0.9, 0.4, 0.8]}}
+    rows = recovery_rows(fits, reference)
+    assert [r["reward_error"] for r in rows] == pytest.approx([0.3, 0.1, -0.2])
+    assert [r["identifiable"] for r in rows] == [False, True, True]
+    s = recovery_summary(rows)
+    assert s["max_abs_reward_error"] == pytest.approx(0.3)
+    assert s["mean_abs_reward_error"] == pytest.approx(0.2)
+    # the target's discount (true reward 0) is left out of the discount error
+    assert s["max_abs_discount_error_identifiable"] == pytest.approx(0.1)
+
+
+def test_truth_by_task_averages_subjects():
+    truth = {"subjects": {
+        "1": {"4": {"normalized_rewards": [0.2, -0.2, 0.6], "discounts": [0.1, 0.2, 0.3],
+                    "eta": 40.0}},
+        "2": {"4": {"normalized_rewards": [0.4, -0.2, 0.4], "discounts": [0.3, 0.2, 0.5],
+                    "eta": 60.0}},
+    }}
+    out = truth_by_task(truth, [4])
+    np.testing.assert_allclose(out[4]["normalized_rewards"], [0.3, -0.2, 0.5])
+    np.testing.assert_allclose(out[4]["discounts"], [0.2, 0.2, 0.4])
+    assert out[4]["eta"] == 50.0 and out[4]["n_subjects"] == 2
+
+
+def test_roundtrip_check_detects_differences(quick_demo):
+    out, _ = quick_demo
+    table, _ = read_trials(out / "data" / "table")
+    vr, _ = read_trials(out / "data" / "vr-walking", drop_first=0, drop_last=0)
+    check = roundtrip_check(table, vr)
+    assert check["unmatched"] == 0 and check["same_removals"] == len(table)
+    check = roundtrip_check(table, vr[1:])
+    assert check["unmatched"] == 1
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="n_folds"):
+        Config(n_folds=1)
+    with pytest.raises(ValueError, match="method"):
+        Config(method="sgd")
+    settings = Config(quick=True).resolved()
+    assert settings["n_subjects"] == 1 and settings["n_folds"] == 0
+    assert Config(n_trials=7).resolved()["n_trials"] == 7
