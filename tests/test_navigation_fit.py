@@ -16,8 +16,6 @@ from pmirl.navigation_fit import (
     DEFAULT_OPTIONS,
     GROUPINGS,
     THESIS_DISCOUNT_BOUNDS,
-    WeightedObjective,
-    _bucket,
     fit_decisions,
     fit_study,
     group_trials,
@@ -28,7 +26,7 @@ from pmirl.navigation_fit import (
     thesis_log_likelihood,
     without_module,
 )
-from pmirl.objective import Objective
+from pmirl.objective import Objective, padded_size
 
 TRUE_REWARDS = np.array([0.35, -0.2, 0.45])
 TRUE_DISCOUNTS = np.array([0.4, 0.3, 0.7])
@@ -75,10 +73,10 @@ def test_without_module():
 
 def test_bucket_sizes():
     for n in [1, 63, 64, 65, 100, 129, 1911, 2366, 3074, 10_000]:
-        b = _bucket(n)
+        b = padded_size(n)
         assert b >= n and b >= 64
         assert b <= max(64, 1.25 * n + 1)  # at most 25% padding
-    assert len({_bucket(n) for n in range(2049, 2561)}) == 1  # one shape for nearby sizes
+    assert len({padded_size(n) for n in range(2049, 2561)}) == 1  # one shape for nearby sizes
 
 
 # ----- objective -----------------------------------------------------------------------------
@@ -87,7 +85,7 @@ def test_bucket_sizes():
 def test_weighted_objective_matches_objective_and_loops(data):
     model = navigation_model()
     theta = model.pack(rewards=TRUE_REWARDS, discounts=TRUE_DISCOUNTS, eta=TRUE_ETA)
-    ours = WeightedObjective(model, data.demos)
+    ours = Objective(model, data.demos)
     reference = Objective(model, data.demos)
     assert ours.log_likelihood(theta) == pytest.approx(reference.log_likelihood(theta), rel=1e-10)
     v1, g1 = ours.value_and_grad(theta)
@@ -100,7 +98,7 @@ def test_weighted_objective_matches_objective_and_loops(data):
     q = loop_q(TRUE_REWARDS * TRUE_ETA, TRUE_DISCOUNTS, np.zeros(3), f.distance, f.present,
                f.module_of, ("nearest",) * 3)
     expected = loop_log_likelihood(q, sub.actions, 1.0)
-    assert WeightedObjective(model, sub.demos).log_likelihood(theta) == pytest.approx(expected)
+    assert Objective(model, sub.demos).log_likelihood(theta) == pytest.approx(expected)
     np.testing.assert_allclose(q_values(model, theta, sub), q, rtol=1e-12)
 
 
@@ -108,9 +106,9 @@ def test_weights_equal_subsets_and_padding_is_neutral(data):
     model = navigation_model()
     theta = model.pack(rewards=[0.2, -0.3, 0.5], discounts=[0.5, 0.5, 0.5], eta=40.0)
     mask = data.groups["trial"] <= 3
-    weighted = WeightedObjective(model, data.demos, weights=mask.astype(float))
-    subset = WeightedObjective(model, data.subset(np.flatnonzero(mask)).demos)
-    padded = WeightedObjective(model, data.subset(np.flatnonzero(mask)).demos, pad_to=4096)
+    weighted = Objective(model, data.demos, weights=mask.astype(float))
+    subset = Objective(model, data.subset(np.flatnonzero(mask)).demos)
+    padded = Objective(model, data.subset(np.flatnonzero(mask)).demos, pad_to=4096)
     assert weighted.n_decisions == mask.sum()
     assert weighted.log_likelihood(theta) == pytest.approx(subset.log_likelihood(theta), rel=1e-10)
     assert padded.log_likelihood(theta) == pytest.approx(subset.log_likelihood(theta), rel=1e-10)
@@ -122,21 +120,21 @@ def test_weights_equal_subsets_and_padding_is_neutral(data):
 def test_weighted_objective_errors(data):
     model = navigation_model()
     with pytest.raises(ValueError, match="weights must have shape"):
-        WeightedObjective(model, data.demos, weights=np.ones(3))
+        Objective(model, data.demos, weights=np.ones(3))
     with pytest.raises(ValueError, match=">= 0"):
-        WeightedObjective(model, data.demos, weights=-np.ones(len(data)))
+        Objective(model, data.demos, weights=-np.ones(len(data)))
     with pytest.raises(ValueError, match="all weights 0"):
-        WeightedObjective(model, data.demos, weights=np.zeros(len(data)))
+        Objective(model, data.demos, weights=np.zeros(len(data)))
     with pytest.raises(ValueError, match="likelihood"):
-        WeightedObjective(model, data.demos, likelihood="bayes")
+        Objective(model, data.demos, likelihood="bayes")
     with pytest.raises(ValueError, match="L1"):
-        WeightedObjective(model, data.demos, l1=-1.0)
+        Objective(model, data.demos, l1=-1.0)
 
 
 def test_l1_term(data):
     model = navigation_model()
     theta = model.pack(rewards=[0.2, -0.3, 0.5], discounts=[0.5, 0.5, 0.5], eta=40.0)
-    objective = WeightedObjective(model, data.demos, l1=2.0)
+    objective = Objective(model, data.demos, l1=2.0)
     assert objective.penalized(theta) == pytest.approx(
         objective.log_likelihood(theta) - 2.0 * 40.0 * 1.0)
 
@@ -155,7 +153,7 @@ def test_lbfgs_recovers_known_parameters(lbfgs_fit):
     model = fit.model
     truth = model.pack(rewards=TRUE_REWARDS, discounts=TRUE_DISCOUNTS, eta=TRUE_ETA)
     data = synthetic_decisions(TRUE_REWARDS, TRUE_DISCOUNTS, TRUE_ETA, seed=0)
-    assert WeightedObjective(model, data.demos).log_likelihood(truth) <= fit.log_likelihood + 1e-6
+    assert Objective(model, data.demos).log_likelihood(truth) <= fit.log_likelihood + 1e-6
 
 
 def test_cmaes_reaches_the_lbfgs_optimum(data, lbfgs_fit):
@@ -218,7 +216,7 @@ def test_thesis_likelihood_fit_is_scale_free(data):
     scaled = fit.params.copy()
     rewards = [i for i, n in enumerate(model.parameter_names) if n.endswith(".reward")]
     scaled[rewards] *= 0.5
-    objective = WeightedObjective(model, data.demos, likelihood="thesis")
+    objective = Objective(model, data.demos, likelihood="thesis")
     assert objective.log_likelihood(scaled) == pytest.approx(fit.log_likelihood, rel=1e-10)
 
 

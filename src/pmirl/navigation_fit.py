@@ -12,10 +12,10 @@ Fits are made per task, on the decisions of
 - ``by="subject"``: each subject separately;
 - ``by="trial"``: each trial separately (few decisions: expect poorly determined parameters).
 
-Compilation is reused (JAX compiles once per model and array shape): :class:`WeightedObjective`
-pads the decisions to a size bucket and weights each decision (0 for padding or for the
-held-out decisions of a cross-validation fold), so every fold of a task, and every trial of a
-per-trial study, runs on one compiled function.
+Compilation is reused (JAX compiles once per model and array shape):
+:class:`pmirl.objective.Objective` pads the decisions to a size bucket and weights each
+decision (0 for padding or for the held-out decisions of a cross-validation fold), so every
+fold of a task, and every trial of a per-trial study, runs on one compiled function.
 
 Two likelihood conventions (see :func:`thesis_log_likelihood`):
 
@@ -31,23 +31,20 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Iterable, Sequence
-from functools import partial
-from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import minimize
 from scipy.special import log_softmax
 
-from pmirl._jax import jax, jnp
 from pmirl._threads import single_threaded_blas
 from pmirl.data.trial import Trial
 from pmirl.domains.navigation import NavigationConfig, NavigationDecisions, decisions
 from pmirl.experiments._common import fmt, to_jsonable
 from pmirl.features import Demonstrations, Features
 from pmirl.fit import METHODS, FitResult, fit
-from pmirl.model import ModularModel, q_from_arrays
+from pmirl.model import ModularModel
 from pmirl.modules import Module
-from pmirl.objective import l1_penalty, softmax_log_likelihood
+from pmirl.objective import Objective
 
 MODULE_NAMES = ("target", "obstacle", "path")
 GROUPINGS = ("pooled", "subject", "trial")
@@ -123,157 +120,6 @@ def without_module(model: ModularModel, name: str) -> ModularModel:
     return dataclasses.replace(model, modules=kept)
 
 
-# ----- the objective, with weights and padded shapes -----------------------------------------
-
-
-def _bucket(n: int, minimum: int = 64) -> int:
-    """The padded size for ``n`` decisions: the smallest ``m * 2**k >= n`` with ``m`` in 4..7
-    (at most 25% padding, few distinct shapes), at least ``minimum``."""
-    n = max(int(n), minimum)
-    k = max(n.bit_length() - 3, 0)
-    m = -(-n // (1 << k))  # ceil(n / 2**k), in 4..8
-    return m << k
-
-
-LIKELIHOODS = ("honest", "thesis")
-
-
-class _Spec(NamedTuple):
-    """The static (hashable) part of an objective: the model and the likelihood convention."""
-
-    model: ModularModel
-    likelihood: str
-
-
-def _weighted_total(spec: _Spec, theta, distance, present, module_of, actions, weights, l1):
-    rewards, discounts, radii, eta = spec.model.unpack(theta)
-    scaled = rewards
-    if spec.likelihood == "thesis":  # the normalised rewards at eta = 1
-        scaled = rewards / jnp.maximum(jnp.sum(jnp.abs(rewards)), 1e-300)
-        eta = 1.0
-    q = q_from_arrays(scaled, discounts, radii, distance, present, module_of)
-    ll = jnp.sum(softmax_log_likelihood(q, actions, eta, weights))
-    return ll, ll - l1_penalty(rewards, l1)
-
-
-@partial(jax.jit, static_argnums=0)
-def _single(spec, theta, *args):
-    return _weighted_total(spec, theta, *args)
-
-
-@partial(jax.jit, static_argnums=0)
-def _batch(spec, thetas, *args):
-    return jax.vmap(lambda th: _weighted_total(spec, th, *args))(thetas)
-
-
-@partial(jax.jit, static_argnums=0)
-def _value_and_grad(spec, theta, *args):
-    return jax.value_and_grad(lambda th: _weighted_total(spec, th, *args)[1])(theta)
-
-
-@partial(jax.jit, static_argnums=(0, 1))
-def _hessian(spec, penalized, theta, *args):
-    return jax.hessian(lambda th: _weighted_total(spec, th, *args)[int(penalized)])(theta)
-
-
-class WeightedObjective:
-    """Eq. 2.5/2.7 with per-decision weights, on decisions padded to a shape bucket.
-
-    The same interface as :class:`pmirl.objective.Objective` (``model``, ``n_decisions``,
-    ``n_evaluations``, ``log_likelihood``, ``penalized``, ``batch``, ``value_and_grad``,
-    ``hessian``), so it can be passed to :func:`pmirl.fit.fit` as ``objective=``. The jitted
-    functions are module-level with the model as a static argument: every objective of the same
-    model and padded shape shares one compilation.
-
-    Args:
-        model: the modular model.
-        demos: the decisions.
-        weights: ``[N]`` non-negative weight of each decision (default 1; 0 leaves a decision
-            out, e.g. the held-out trials of a cross-validation fold).
-        l1: the L1 weight lambda of eq. 2.7.
-        pad_to: padded number of decisions (default: :func:`_bucket`).
-        likelihood: ``"honest"`` (eq. 2.5 of ``theta``) or ``"thesis"`` (eq. 2.5 of the
-            normalised rewards at eta = 1, :func:`thesis_log_likelihood`: maximising it fits
-            the thesis's convention directly; the rewards' scale is then irrelevant).
-    """
-
-    def __init__(
-        self,
-        model: ModularModel,
-        demos: Demonstrations,
-        weights: np.ndarray | None = None,
-        l1: float = 0.0,
-        pad_to: int | None = None,
-        likelihood: str = "honest",
-    ) -> None:
-        if likelihood not in LIKELIHOODS:
-            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
-        if l1 < 0:
-            raise ValueError(f"the L1 weight must be >= 0, got {l1}")
-        n = len(demos)
-        w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
-        if w.shape != (n,):
-            raise ValueError(f"weights must have shape ({n},), got {w.shape}")
-        if (w < 0).any() or not np.isfinite(w).all():
-            raise ValueError("weights must be finite and >= 0")
-        if not w.sum() > 0:
-            raise ValueError("no decisions to fit: the demonstrations are empty or all weights 0")
-        features = model.prepare(demos.features)
-        size = _bucket(n) if pad_to is None else int(pad_to)
-        if size < n:
-            raise ValueError(f"pad_to={size} is smaller than the {n} decisions")
-        pad = size - n
-        distance = np.pad(features.distance, ((0, pad), (0, 0), (0, 0)))
-        present = np.pad(features.present, ((0, pad), (0, 0)))
-        actions = np.pad(demos.actions, (0, pad))
-        self.model = model
-        self.likelihood = likelihood
-        self._spec = _Spec(model, likelihood)
-        self.l1 = float(l1)
-        self.weights = w
-        self.n_decisions = int((w > 0).sum())
-        self.n_evaluations = 0
-        self._args = (
-            jnp.asarray(distance),
-            jnp.asarray(present),
-            jnp.asarray(features.module_of),
-            jnp.asarray(actions),
-            jnp.asarray(np.pad(w, (0, pad))),
-            self.l1,
-        )
-
-    def log_likelihood(self, theta) -> float:
-        """Weighted sum of per-decision log likelihoods (eq. 2.5) at ``theta``."""
-        theta = self.model.check_theta(theta)
-        self.n_evaluations += 1
-        return float(_single(self._spec, jnp.asarray(theta), *self._args)[0])
-
-    def penalized(self, theta) -> float:
-        """Eq. 2.7: the log likelihood minus the L1 term."""
-        theta = self.model.check_theta(theta)
-        self.n_evaluations += 1
-        return float(_single(self._spec, jnp.asarray(theta), *self._args)[1])
-
-    def batch(self, thetas) -> tuple[np.ndarray, np.ndarray]:
-        """Log likelihood and penalised objective of a population ``[P, D]``."""
-        thetas = self.model.check_theta(np.atleast_2d(thetas))
-        self.n_evaluations += thetas.shape[0]
-        ll, pen = _batch(self._spec, jnp.asarray(thetas), *self._args)
-        return np.asarray(ll), np.asarray(pen)
-
-    def value_and_grad(self, theta) -> tuple[float, np.ndarray]:
-        """Penalised objective and its exact gradient."""
-        theta = self.model.check_theta(theta)
-        self.n_evaluations += 1
-        value, grad = _value_and_grad(self._spec, jnp.asarray(theta), *self._args)
-        return float(value), np.asarray(grad)
-
-    def hessian(self, theta, penalized: bool = False) -> np.ndarray:
-        """Hessian ``[D, D]`` of the log likelihood (or of the penalised objective)."""
-        theta = self.model.check_theta(theta)
-        return np.asarray(_hessian(self._spec, bool(penalized), jnp.asarray(theta), *self._args))
-
-
 # ----- fitting -------------------------------------------------------------------------------
 
 
@@ -306,7 +152,7 @@ def fit_decisions(
         random_state: the optimizer's seed.
         weights: ``[N]`` per-decision weights (0 leaves a decision out).
         likelihood: ``"honest"`` (default) or ``"thesis"``: maximise the likelihood of the
-            normalised rewards at eta = 1 instead (:class:`WeightedObjective`); the result's
+            normalised rewards at eta = 1 instead (:class:`Objective`); the result's
             ``log_likelihood`` is then that convention's.
         **options: optimizer options, over :data:`DEFAULT_OPTIONS`.
     """
@@ -314,7 +160,7 @@ def fit_decisions(
         raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
     demos = _demos(data)
     model = model or navigation_model()
-    objective = WeightedObjective(model, demos, weights=weights, l1=l1, likelihood=likelihood)
+    objective = Objective(model, demos, weights=weights, l1=l1, likelihood=likelihood)
     settings = {**DEFAULT_OPTIONS[method], **options}
     if method == "lbfgs":
         return _multi_start_lbfgs(objective, random_state=random_state, **settings)
@@ -345,7 +191,7 @@ def lbfgs_starts(model: ModularModel, n_starts: int, random_state: int = 0) -> l
 
 
 def _lbfgs_unit(
-    objective: WeightedObjective, x0: np.ndarray, max_iterations: int = 500, tol: float = 1e-10
+    objective: Objective, x0: np.ndarray, max_iterations: int = 500, tol: float = 1e-10
 ):
     """One L-BFGS-B run in the unit cube (each parameter mapped linearly from its bounds), so
     that a step is the same size for a reward bounded by ``eta_max`` and a discount in [0, 1].
@@ -367,7 +213,7 @@ def _lbfgs_unit(
 
 
 def _multi_start_lbfgs(
-    objective: WeightedObjective,
+    objective: Objective,
     n_starts: int = 8,
     random_state: int = 0,
     x0: np.ndarray | None = None,

@@ -13,6 +13,7 @@ one compilation serves every data set of the same (padded) shape and model.
 from __future__ import annotations
 
 from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,33 +35,51 @@ def l1_penalty(rewards, weight):
     return weight * jnp.sum(jnp.abs(rewards))
 
 
-def _total(model: ModularModel, theta, distance, present, module_of, actions, weights, l1):
-    rewards, discounts, radii, eta = model.unpack(theta)
-    q = q_from_arrays(rewards, discounts, radii, distance, present, module_of)
+LIKELIHOODS = ("honest", "thesis")
+"""Likelihood conventions: ``"honest"``, eq. 2.5 of ``theta`` as it is; ``"thesis"``, eq. 2.5 of the
+normalised rewards at eta = 1 (how the thesis's Table 4.2 log likelihoods appear to be computed:
+Q differences between actions are then a fraction of a unit, and every agent looks nearly
+random). Maximising the thesis convention makes the rewards' scale irrelevant."""
+
+
+class _Spec(NamedTuple):
+    """The static (hashable) part of an objective: the model and the likelihood convention."""
+
+    model: ModularModel
+    likelihood: str
+
+
+def _total(spec: _Spec, theta, distance, present, module_of, actions, weights, l1):
+    rewards, discounts, radii, eta = spec.model.unpack(theta)
+    scaled = rewards
+    if spec.likelihood == "thesis":  # the normalised rewards at eta = 1
+        scaled = rewards / jnp.maximum(jnp.sum(jnp.abs(rewards)), 1e-300)
+        eta = 1.0
+    q = q_from_arrays(scaled, discounts, radii, distance, present, module_of)
     ll = jnp.sum(softmax_log_likelihood(q, actions, eta, weights))
     return ll, ll - l1_penalty(rewards, l1)
 
 
-# Module-level jit with the (frozen, hashable) model as a static argument: every objective of
-# the same model and padded shape shares one compilation.
+# Module-level jit with the (frozen, hashable) model and convention as a static argument: every
+# objective of the same model and padded shape shares one compilation.
 @partial(jax.jit, static_argnums=0)
-def _single(model, theta, *args):
-    return _total(model, theta, *args)
-
-
-@partial(jax.jit, static_argnums=0)
-def _batch(model, thetas, *args):
-    return jax.vmap(lambda th: _total(model, th, *args))(thetas)
+def _single(spec, theta, *args):
+    return _total(spec, theta, *args)
 
 
 @partial(jax.jit, static_argnums=0)
-def _value_and_grad(model, theta, *args):
-    return jax.value_and_grad(lambda th: _total(model, th, *args)[1])(theta)
+def _batch(spec, thetas, *args):
+    return jax.vmap(lambda th: _total(spec, th, *args))(thetas)
+
+
+@partial(jax.jit, static_argnums=0)
+def _value_and_grad(spec, theta, *args):
+    return jax.value_and_grad(lambda th: _total(spec, th, *args)[1])(theta)
 
 
 @partial(jax.jit, static_argnums=(0, 1))
-def _hessian(model, penalized, theta, *args):
-    return jax.hessian(lambda th: _total(model, th, *args)[int(penalized)])(theta)
+def _hessian(spec, penalized, theta, *args):
+    return jax.hessian(lambda th: _total(spec, th, *args)[int(penalized)])(theta)
 
 
 def padded_size(n: int, minimum: int = 64) -> int:
@@ -86,6 +105,7 @@ class Objective:
         weights: ``[N]`` non-negative weight of each decision (default 1; 0 leaves a decision
             out, e.g. the held-out trials of a cross-validation fold).
         pad_to: padded number of decisions (default :func:`padded_size`; ``len(demos)`` for none).
+        likelihood: ``"honest"`` (default) or ``"thesis"`` (:data:`LIKELIHOODS`).
 
     Attributes:
         n_decisions: decisions with a positive weight.
@@ -99,7 +119,10 @@ class Objective:
         l1: float = 0.0,
         weights: np.ndarray | None = None,
         pad_to: int | None = None,
+        likelihood: str = "honest",
     ) -> None:
+        if likelihood not in LIKELIHOODS:
+            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
         if l1 < 0:
             raise ValueError(f"the L1 weight must be >= 0, got {l1}")
         n = len(demos)
@@ -116,6 +139,8 @@ class Objective:
             raise ValueError(f"pad_to={size} is smaller than the {n} decisions")
         pad = size - n
         self.model = model
+        self.likelihood = likelihood
+        self._spec = _Spec(model, likelihood)
         self.l1 = float(l1)
         self.weights = w
         self.n_decisions = int((w > 0).sum())
@@ -133,32 +158,32 @@ class Objective:
         """Weighted sum of per-decision log likelihoods (eq. 2.5) at ``theta``."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        return float(_single(self.model, jnp.asarray(theta), *self._args)[0])
+        return float(_single(self._spec, jnp.asarray(theta), *self._args)[0])
 
     def penalized(self, theta) -> float:
         """Eq. 2.7: log likelihood minus the L1 term."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        return float(_single(self.model, jnp.asarray(theta), *self._args)[1])
+        return float(_single(self._spec, jnp.asarray(theta), *self._args)[1])
 
     def batch(self, thetas) -> tuple[np.ndarray, np.ndarray]:
         """Log likelihood and penalised objective of a population ``[P, D]`` in one call."""
         thetas = self.model.check_theta(np.atleast_2d(thetas))
         self.n_evaluations += thetas.shape[0]
-        ll, pen = _batch(self.model, jnp.asarray(thetas), *self._args)
+        ll, pen = _batch(self._spec, jnp.asarray(thetas), *self._args)
         return np.asarray(ll), np.asarray(pen)
 
     def value_and_grad(self, theta) -> tuple[float, np.ndarray]:
         """Penalised objective and its exact gradient (autodiff)."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        value, grad = _value_and_grad(self.model, jnp.asarray(theta), *self._args)
+        value, grad = _value_and_grad(self._spec, jnp.asarray(theta), *self._args)
         return float(value), np.asarray(grad)
 
     def hessian(self, theta, penalized: bool = False) -> np.ndarray:
         """Hessian ``[D, D]`` of the log likelihood (or of the penalised objective)."""
         theta = self.model.check_theta(theta)
-        return np.asarray(_hessian(self.model, bool(penalized), jnp.asarray(theta), *self._args))
+        return np.asarray(_hessian(self._spec, bool(penalized), jnp.asarray(theta), *self._args))
 
 
 def log_likelihood(model: ModularModel, theta, demos: Demonstrations) -> float:

@@ -59,7 +59,6 @@ from pmirl.modules import Module
 from pmirl.navigation_fit import (
     MODULE_NAMES,
     THESIS_DISCOUNT_BOUNDS,
-    WeightedObjective,
     fit_decisions,
     navigation_model,
     q_values,
@@ -426,7 +425,7 @@ def task_surface(data, config: Config, seed: int = 0) -> dict:
     best_fixed = _optimum(grid, ll_fixed)
     concavity = concavity_report(
         grid, {"profile": ll_profile, "fixed_eta": ll_fixed}, objective,
-        WeightedObjective(model, demos), fit, config.n_concavity_points, seed)
+        Objective(model, demos), fit, config.n_concavity_points, seed)
     return {
         "n_decisions": len(demos),
         "fit": {

@@ -43,10 +43,10 @@ from pmirl.fit import METHODS
 from pmirl.navigation_fit import (
     MODULE_NAMES,
     THESIS_DISCOUNT_BOUNDS,
-    WeightedObjective,
     fit_decisions,
     navigation_model,
 )
+from pmirl.objective import Objective
 
 STEM = "figure-4.7"
 PARAMETERS = WEIGHTS + DISCOUNTS
@@ -195,7 +195,7 @@ def fit_subject(data, config: Config, seed: int) -> dict:
     model = _model(config)
     result = fit_decisions(data, model, method=config.method, random_state=seed,
                            **_options(config))
-    objective = WeightedObjective(model, data.demos)
+    objective = Objective(model, data.demos)
     _, gradient = objective.value_and_grad(result.params)
     intervals = derived_intervals(model, result.params, objective.hessian(result.params),
                                   config.level, gradient=gradient, at_bounds=result.at_bounds())

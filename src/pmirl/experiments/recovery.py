@@ -52,10 +52,10 @@ from pmirl.fit import METHODS
 from pmirl.model import ModularModel
 from pmirl.navigation_fit import (
     MODULE_NAMES,
-    WeightedObjective,
     fit_decisions,
     navigation_model,
 )
+from pmirl.objective import Objective
 from pmirl.simulate import THESIS_PARAMETERS, simulate_study
 
 STEM = "recovery"
@@ -369,7 +369,7 @@ def fit_and_compare(
     """
     options = {"n_starts": config.n_starts} if config.method == "lbfgs" else {}
     result = fit_decisions(data, model, method=config.method, random_state=seed, **options)
-    objective = WeightedObjective(model, data.demos)
+    objective = Objective(model, data.demos)
     _, gradient = objective.value_and_grad(result.params)
     intervals = derived_intervals(
         model, result.params, objective.hessian(result.params), config.level,
