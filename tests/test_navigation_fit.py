@@ -11,6 +11,7 @@ from _loops import loop_log_likelihood, loop_q
 from _navigation_synth import synthetic_decisions
 
 from pmirl.data.trial import Trial
+from pmirl.fit.lbfgs import lbfgs_starts
 from pmirl.model import ModularModel
 from pmirl.navigation_fit import (
     DEFAULT_OPTIONS,
@@ -19,7 +20,6 @@ from pmirl.navigation_fit import (
     fit_decisions,
     fit_study,
     group_trials,
-    lbfgs_starts,
     navigation_model,
     normalized_q,
     q_values,

@@ -27,22 +27,24 @@ from pmirl.modules import Module
 _TINY = 1e-300
 
 
-def module_q(reward, discount, radius, distance):
+def module_q(reward, discount, radius, distance, xp=jnp):
     """Q of one module instance (thesis eq. 2.2, Figure 2.1): ``r * gamma ** max(0, d - radius)``.
 
     Written as ``exp(excess * log(gamma))`` with ``gamma`` floored at 1e-300 so that
-    ``gamma = 0`` gives ``0 ** 0 = 1`` at the object and a finite gradient.
+    ``gamma = 0`` gives ``0 ** 0 = 1`` at the object and a finite gradient. ``xp`` is the array
+    module: ``jax.numpy`` (traceable, for the objective) or ``numpy`` (no dispatch or
+    compilation, for one-off Q values).
     """
-    excess = jnp.maximum(distance - radius, 0.0)
-    return reward * jnp.exp(excess * jnp.log(jnp.maximum(discount, _TINY)))
+    excess = xp.maximum(distance - radius, 0.0)
+    return reward * xp.exp(excess * xp.log(xp.maximum(discount, _TINY)))
 
 
-def q_from_arrays(rewards, discounts, radii, distance, present, module_of):
+def q_from_arrays(rewards, discounts, radii, distance, present, module_of, xp=jnp):
     """Global Q ``[N, A]`` (thesis eq. 2.1) from per-module parameter arrays ``[M]``."""
     per_object = module_q(
-        rewards[module_of], discounts[module_of], radii[module_of], distance
+        rewards[module_of], discounts[module_of], radii[module_of], distance, xp
     )  # [N, A, K]
-    return jnp.sum(jnp.where(present[:, None, :], per_object, 0.0), axis=-1)
+    return xp.sum(xp.where(present[:, None, :], per_object, 0.0), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -235,10 +237,9 @@ class ModularModel:
         """Global Q ``[N, A]`` (thesis eq. 2.1, 2.2) of ``theta`` on ``features``."""
         theta = self.check_theta(theta)
         f = features if prepared else self.prepare(features)
-        rewards, discounts, radii, _ = self.unpack(theta)
-        return np.asarray(
-            q_from_arrays(rewards, discounts, radii, f.distance, f.present, f.module_of)
-        )
+        rewards, discounts, radii, _ = (np.asarray(a, dtype=np.float64) for a in self.unpack(theta))
+        # NumPy, not eager JAX: eager JAX compiles anew for every array shape.
+        return q_from_arrays(rewards, discounts, radii, f.distance, f.present, f.module_of, np)
 
     def policy(self, theta, features: Features, prepared: bool = False) -> np.ndarray:
         """Softmax action probabilities ``[N, A]`` (thesis eq. 2.3)."""

@@ -33,7 +33,6 @@ import time
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.special import log_softmax
 
 from pmirl._threads import single_threaded_blas
@@ -162,94 +161,8 @@ def fit_decisions(
     model = model or navigation_model()
     objective = Objective(model, demos, weights=weights, l1=l1, likelihood=likelihood)
     settings = {**DEFAULT_OPTIONS[method], **options}
-    if method == "lbfgs":
-        return _multi_start_lbfgs(objective, random_state=random_state, **settings)
     return fit(model, demos, method=method, l1=l1, random_state=random_state,
                objective=objective, **settings)
-
-
-def lbfgs_starts(model: ModularModel, n_starts: int, random_state: int = 0) -> list[np.ndarray]:
-    """Start points for multi-start L-BFGS: the centre of the bounds, then random points.
-
-    Random rewards are drawn in a tenth of their bounds (with ``estimate_eta`` the bounds are
-    ``eta_max`` wide: a start at full scale is a saturated softmax whose flat regions stall the
-    search), discounts in the middle 90% of their bounds, radii anywhere in theirs.
-    """
-    if n_starts < 1:
-        raise ValueError(f"n_starts must be >= 1, got {n_starts}")
-    rng = np.random.default_rng(random_state)
-    bounds = model.bounds
-    lo, hi = bounds[:, 0].copy(), bounds[:, 1].copy()
-    centre = 0.5 * (lo + hi)
-    span = hi - lo
-    for j, name in enumerate(model.parameter_names):
-        if name.endswith(".reward"):
-            lo[j], hi[j] = centre[j] - 0.05 * span[j], centre[j] + 0.05 * span[j]
-        elif name.endswith(".discount"):
-            lo[j], hi[j] = lo[j] + 0.05 * span[j], hi[j] - 0.05 * span[j]
-    return [centre] + [rng.uniform(lo, hi) for _ in range(n_starts - 1)]
-
-
-def _lbfgs_unit(
-    objective: Objective, x0: np.ndarray, max_iterations: int = 500, tol: float = 1e-10
-):
-    """One L-BFGS-B run in the unit cube (each parameter mapped linearly from its bounds), so
-    that a step is the same size for a reward bounded by ``eta_max`` and a discount in [0, 1].
-    Returns scipy's result with ``x`` in parameter units."""
-    bounds = objective.model.bounds
-    lo, span = bounds[:, 0], np.where(bounds[:, 1] > bounds[:, 0], bounds[:, 1] - bounds[:, 0], 1.0)
-
-    def cost(u):
-        value, grad = objective.value_and_grad(lo + np.clip(u, 0.0, 1.0) * span)
-        if not np.isfinite(value):
-            return np.inf, np.zeros_like(u)
-        return -value, -grad * span
-
-    res = minimize(cost, np.clip((x0 - lo) / span, 0.0, 1.0), jac=True, method="L-BFGS-B",
-                   bounds=[(0.0, 1.0)] * lo.size,
-                   options={"maxiter": int(max_iterations), "ftol": tol, "gtol": 1e-9})
-    res.x = np.clip(lo + np.clip(res.x, 0.0, 1.0) * span, bounds[:, 0], bounds[:, 1])
-    return res
-
-
-def _multi_start_lbfgs(
-    objective: Objective,
-    n_starts: int = 8,
-    random_state: int = 0,
-    x0: np.ndarray | None = None,
-    max_iterations: int = 500,
-    tol: float = 1e-10,
-) -> FitResult:
-    """L-BFGS-B with the exact gradient from each of :func:`lbfgs_starts` (``x0`` first when
-    given), in the unit cube (:func:`_lbfgs_unit`); the best end point wins, and every start's
-    objective is kept in ``extra["start_objectives"]``."""
-    model = objective.model
-    starts = lbfgs_starts(model, n_starts, random_state)
-    if getattr(objective, "likelihood", "honest") == "thesis":
-        # Normalised rewards are undefined at all-zero rewards (the centre): nudge them.
-        rewards = [j for j, n in enumerate(model.parameter_names) if n.endswith(".reward")]
-        starts[0] = starts[0].copy()
-        starts[0][rewards] += 0.01 * (model.bounds[rewards, 1] - model.bounds[rewards, 0])
-    if x0 is not None:
-        starts = [model.check_theta(x0)] + starts[: n_starts - 1]
-    start_time = time.perf_counter()
-    before = objective.n_evaluations
-    runs = [_lbfgs_unit(objective, s, max_iterations, tol) for s in starts]
-    best = min(runs, key=lambda r: r.fun)
-    ll, pen = objective.batch(best.x[None])
-    return FitResult(
-        model=model,
-        params=best.x,
-        log_likelihood=float(ll[0]),
-        objective=float(pen[0]),
-        n_evaluations=objective.n_evaluations - before,
-        converged=bool(best.success),
-        message=str(best.message),
-        wall_time=time.perf_counter() - start_time,
-        optimizer="lbfgs",
-        n_decisions=objective.n_decisions,
-        extra={"start_objectives": [float(-r.fun) for r in runs], "n_starts": len(runs)},
-    )
 
 
 def per_decision_log_likelihood(q: np.ndarray, actions: np.ndarray, eta: float) -> np.ndarray:
@@ -260,18 +173,9 @@ def per_decision_log_likelihood(q: np.ndarray, actions: np.ndarray, eta: float) 
 
 
 def q_values(model: ModularModel, theta: np.ndarray, data) -> np.ndarray:
-    """Global Q ``[N, A]`` (thesis eq. 2.1, 2.2) in NumPy: the same numbers as
-    :meth:`ModularModel.q_values`, without eager JAX operations (which compile anew for every
-    array shape, e.g. every cross-validation fold)."""
+    """Global Q ``[N, A]`` (thesis eq. 2.1, 2.2) of ``theta`` on decisions or features."""
     features = data if isinstance(data, Features) else _demos(data).features
-    f = model.prepare(features)
-    rewards, discounts, radii, _ = (np.asarray(a, dtype=np.float64)
-                                    for a in model.unpack(model.check_theta(theta)))
-    excess = np.maximum(f.distance - radii[f.module_of], 0.0)
-    with np.errstate(divide="ignore"):
-        log_discount = np.log(np.maximum(discounts, 1e-300))[f.module_of]
-    per_object = rewards[f.module_of] * np.exp(excess * log_discount)
-    return np.where(f.present[:, None, :], per_object, 0.0).sum(axis=-1)
+    return model.q_values(theta, features)
 
 
 def policy_eta(model: ModularModel, theta: np.ndarray) -> float:

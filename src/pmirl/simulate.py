@@ -52,7 +52,7 @@ from pmirl.domains.navigation import (
 from pmirl.domains.navigation_env import STEP_LENGTH_M, NavigationEnv
 from pmirl.domains.scenes import Scene, generate_scene
 from pmirl.features import Features
-from pmirl.model import _TINY, ModularModel
+from pmirl.model import ModularModel, q_from_arrays
 from pmirl.modules import Module
 
 MODULE_NAMES = ("target", "obstacle", "path")
@@ -114,10 +114,7 @@ class ModelAgent:
         """Global Q ``[N, A]`` (thesis eq. 2.1, 2.2)."""
         f = self.model.prepare(features)
         rewards, discounts, radii, _ = self._arrays
-        m = f.module_of
-        excess = np.maximum(f.distance - radii[m], 0.0)
-        per_object = rewards[m] * np.exp(excess * np.log(np.maximum(discounts[m], _TINY)))
-        return np.where(f.present[:, None, :], per_object, 0.0).sum(axis=-1)
+        return q_from_arrays(rewards, discounts, radii, f.distance, f.present, f.module_of, np)
 
     def policy(self, features: Features) -> np.ndarray:
         """Softmax action probabilities ``[N, A]`` (thesis eq. 2.3)."""
