@@ -47,7 +47,7 @@ from pmirl.objective import Objective
 
 MODULE_NAMES = ("target", "obstacle", "path")
 GROUPINGS = ("pooled", "subject", "trial")
-DEFAULT_ETA_MAX = 200.0
+DEFAULT_ETA_MAX = 1000.0
 DEFAULT_RADIUS_BOUNDS = (0.0, 1.0)
 THESIS_DISCOUNT_BOUNDS = (0.1, 0.9)
 """Discount bounds of the thesis's fits, as its Figure 4.4 suggests (0.100 and 0.900 recur)."""
