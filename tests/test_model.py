@@ -1,6 +1,8 @@
 import numpy as np
 import pytest
 from _loops import loop_q
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pmirl.features import Features
 from pmirl.model import ModularModel
@@ -112,3 +114,32 @@ def test_bad_input_errors():
         Module("a", objects="all")
     with pytest.raises(ValueError, match="unique"):
         ModularModel((Module("a"), Module("a")))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    data=st.data(),
+    n=st.integers(1, 4),
+    a=st.integers(1, 4),
+    per_module=st.lists(st.integers(0, 3), min_size=1, max_size=3),
+    objects=st.sampled_from(["nearest", "sum"]),
+)
+def test_q_matches_loop_property(data, n, a, per_module, objects):
+    """Any shapes, absent objects, discounts at 0 and 1, radii beyond the distances."""
+    module_of = np.repeat(np.arange(len(per_module)), per_module)
+    k = module_of.size
+    floats = st.floats(0.0, 10.0, allow_nan=False)
+    distance = np.array(data.draw(st.lists(floats, min_size=n * a * k, max_size=n * a * k)))
+    present = np.array(data.draw(st.lists(st.booleans(), min_size=n * k, max_size=n * k)))
+    m = len(per_module)
+    rewards = np.array(data.draw(st.lists(st.floats(-1, 1), min_size=m, max_size=m)))
+    discounts = np.array(data.draw(st.lists(st.sampled_from([0.0, 0.3, 0.9, 1.0]),
+                                            min_size=m, max_size=m)))
+    radii = np.array(data.draw(st.lists(st.floats(0, 3), min_size=m, max_size=m)))
+    names = tuple(f"m{i}" for i in range(m))
+    f = Features(distance.reshape(n, a, k), present.reshape(n, k), module_of, names)
+    model = ModularModel(tuple(Module(nm, radius_bounds=(0, 3), objects=objects) for nm in names))
+    q = model.q_values(model.pack(rewards, discounts, radii), f)
+    expected = loop_q(rewards, discounts, radii, f.distance, f.present, module_of, (objects,) * m)
+    # a discount of 0 is floored at 1e-300: Q is then at most 1e-300 ** excess, not exactly 0
+    np.testing.assert_allclose(q, expected, rtol=1e-12, atol=1e-100)

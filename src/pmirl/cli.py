@@ -247,6 +247,13 @@ def simulate_command(
     """Synthetic subjects with known parameters walking generated scenes (both formats)."""
     from pmirl.simulate import simulate_to_folder
 
+    if out.exists() and any(out.iterdir()):
+        console.print(
+            f"[red]error:[/red] {out} is not empty: simulate into a new or empty folder "
+            "(old trial files would be read together with the new ones)"
+        )
+        raise typer.Exit(2)
+
     paths = simulate_to_folder(task or [1, 2, 3, 4], subjects, trials, seed, out)
     for name, path in paths.items():
         console.print(f"{name}: {path}")
