@@ -16,16 +16,39 @@ def test_help_lists_every_command():
     for command in ("demo", "reproduce", "fit", "evaluate", "simulate"):
         assert command in result.output
     result = runner.invoke(app, ["reproduce", "--help"])
-    for name in ("table-4.1", "figure-4.1", "figure-4.2", "table-4.2", "figure-4.4",
-                 "figure-4.5", "figure-4.6", "figure-4.7", "recovery"):
+    for name in (
+        "table-4.1",
+        "figure-4.1",
+        "figure-4.2",
+        "table-4.2",
+        "figure-4.4",
+        "figure-4.5",
+        "figure-4.6",
+        "figure-4.7",
+        "recovery",
+    ):
         assert name in result.output
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "study"
-    result = runner.invoke(app, ["simulate", "--task", "4", "--subjects", "1", "--trials", "2",
-                                 "--seed", "3", "--out", str(out)])
+    result = runner.invoke(
+        app,
+        [
+            "simulate",
+            "--task",
+            "4",
+            "--subjects",
+            "1",
+            "--trials",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.output
     return out
 
@@ -33,7 +56,9 @@ def study(tmp_path_factory):
 def test_simulate_writes_both_formats_and_refuses_a_used_folder(study):
     assert (study / "truth.json").exists()
     assert sorted(p.name for p in (study / "vr-walking" / "subj1").iterdir()) == [
-        "1_1_4.data", "1_2_4.data"]
+        "1_1_4.data",
+        "1_2_4.data",
+    ]
     assert (study / "table" / "samples.csv").exists()
     again = runner.invoke(app, ["simulate", "--task", "4", "--out", str(study)])
     assert again.exit_code == 2
@@ -42,8 +67,9 @@ def test_simulate_writes_both_formats_and_refuses_a_used_folder(study):
 
 def test_fit_writes_json_with_every_fit(study, tmp_path):
     out = tmp_path / "fit.json"
-    result = runner.invoke(app, ["fit", str(study / "vr-walking"), "--method", "lbfgs",
-                                 "--out", str(out), "--quiet"])
+    result = runner.invoke(
+        app, ["fit", str(study / "vr-walking"), "--method", "lbfgs", "--out", str(out), "--quiet"]
+    )
     assert result.exit_code == 0, result.output
     fits = json.loads(out.read_text())["fits"]
     assert len(fits) == 1 and fits[0]["task"] == 4
@@ -53,8 +79,21 @@ def test_fit_writes_json_with_every_fit(study, tmp_path):
 
 def test_evaluate_on_table_format(study, tmp_path):
     out = tmp_path / "ev.json"
-    result = runner.invoke(app, ["evaluate", str(study / "table"), "--format", "table",
-                                 "--folds", "2", "--no-importance", "--out", str(out), "--quiet"])
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(study / "table"),
+            "--format",
+            "table",
+            "--folds",
+            "2",
+            "--no-importance",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "modular" in result.output and out.exists()
 
@@ -66,10 +105,23 @@ def test_bad_data_path_is_a_clear_error(tmp_path):
 
 
 def test_reproduce_figure_4_1_with_params(tmp_path):
-    result = runner.invoke(app, ["reproduce", "figure-4.1", "--out", str(tmp_path), "--size",
-                                 "8", "--params", "1,1,0.9,0.5", "--quiet"])
+    result = runner.invoke(
+        app,
+        [
+            "reproduce",
+            "figure-4.1",
+            "--out",
+            str(tmp_path),
+            "--size",
+            "8",
+            "--params",
+            "1,1,0.9,0.5",
+            "--quiet",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert (tmp_path / "figure-4.1.png").stat().st_size > 0
-    bad = runner.invoke(app, ["reproduce", "figure-4.1", "--out", str(tmp_path), "--params",
-                              "1,1,0.9"])
+    bad = runner.invoke(
+        app, ["reproduce", "figure-4.1", "--out", str(tmp_path), "--params", "1,1,0.9"]
+    )
     assert bad.exit_code != 0

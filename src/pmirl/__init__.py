@@ -18,6 +18,23 @@ from pmirl.objective import Objective, log_likelihood
 
 __version__ = "0.1.0"
 
+ENVIRONMENTS = {
+    "pmirl/Gridworld-v0": "pmirl.domains.gridworld_env:GridworldEnv",
+    "pmirl/Navigation-v0": "pmirl.domains.navigation_env:NavigationEnv",
+}
+"""Gymnasium ids registered by ``import pmirl`` (the classes load on first ``gym.make``)."""
+
+
+def _register_environments() -> None:
+    import gymnasium as gym
+
+    for env_id, entry_point in ENVIRONMENTS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point)
+
+
+_register_environments()
+
 __all__ = [
     "Demonstrations",
     "Features",
