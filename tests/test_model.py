@@ -4,7 +4,7 @@ from _loops import loop_q
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pmirl.features import Features
+from pmirl.features import Demonstrations, Features
 from pmirl.model import ModularModel
 from pmirl.modules import Module
 
@@ -49,9 +49,7 @@ def test_discount_zero_and_one():
     d = np.array([[[0.0], [1.0], [2.5]]])
     f = Features(d, np.ones((1, 1), bool), np.zeros(1, int), ("m",))
     model = ModularModel((Module("m"),))
-    np.testing.assert_allclose(
-        model.q_values(model.pack([1.0], [0.0]), f)[0], [1.0, 0.0, 0.0], atol=1e-250
-    )
+    np.testing.assert_allclose(model.q_values(model.pack([1.0], [0.0]), f)[0], [1.0, 0.0, 0.0])
     np.testing.assert_allclose(model.q_values(model.pack([1.0], [1.0]), f)[0], [1.0, 1.0, 1.0])
 
 
@@ -133,13 +131,25 @@ def test_q_matches_loop_property(data, n, a, per_module, objects):
     present = np.array(data.draw(st.lists(st.booleans(), min_size=n * k, max_size=n * k)))
     m = len(per_module)
     rewards = np.array(data.draw(st.lists(st.floats(-1, 1), min_size=m, max_size=m)))
-    discounts = np.array(data.draw(st.lists(st.sampled_from([0.0, 0.3, 0.9, 1.0]),
-                                            min_size=m, max_size=m)))
+    discounts = np.array(
+        data.draw(st.lists(st.sampled_from([0.0, 0.3, 0.9, 1.0]), min_size=m, max_size=m))
+    )
     radii = np.array(data.draw(st.lists(st.floats(0, 3), min_size=m, max_size=m)))
     names = tuple(f"m{i}" for i in range(m))
     f = Features(distance.reshape(n, a, k), present.reshape(n, k), module_of, names)
     model = ModularModel(tuple(Module(nm, radius_bounds=(0, 3), objects=objects) for nm in names))
     q = model.q_values(model.pack(rewards, discounts, radii), f)
     expected = loop_q(rewards, discounts, radii, f.distance, f.present, module_of, (objects,) * m)
-    # a discount of 0 is floored at 1e-300: Q is then at most 1e-300 ** excess, not exactly 0
-    np.testing.assert_allclose(q, expected, rtol=1e-12, atol=1e-100)
+    np.testing.assert_allclose(q, expected, rtol=1e-12, atol=1e-300)
+
+
+def test_discount_zero_just_off_the_object_is_zero_with_finite_gradient():
+    from pmirl.objective import Objective
+
+    d = np.array([[[0.0], [1e-5], [0.3]]])
+    f = Features(d, np.ones((1, 1), bool), np.zeros(1, int), ("m",))
+    model = ModularModel((Module("m"),))
+    theta = model.pack([1.0], [0.0])
+    np.testing.assert_array_equal(model.q_values(theta, f)[0], [1.0, 0.0, 0.0])
+    _, grad = Objective(model, Demonstrations(f, np.array([0]))).value_and_grad(theta)
+    assert np.all(np.isfinite(grad))

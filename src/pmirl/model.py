@@ -24,19 +24,21 @@ from pmirl._jax import jnp
 from pmirl.features import Features
 from pmirl.modules import Module
 
-_TINY = 1e-300
-
 
 def module_q(reward, discount, radius, distance, xp=jnp):
     """Q of one module instance (thesis eq. 2.2, Figure 2.1): ``r * gamma ** max(0, d - radius)``.
 
-    Written as ``exp(excess * log(gamma))`` with ``gamma`` floored at 1e-300 so that
-    ``gamma = 0`` gives ``0 ** 0 = 1`` at the object and a finite gradient. ``xp`` is the array
+    Written as ``exp(excess * log(gamma))``; a discount of exactly 0 gives ``0 ** 0 = 1`` at the
+    object and 0 elsewhere (a floor such as ``log(max(gamma, 1e-300))`` would give
+    ``1e-300 ** 1e-5 = 0.993`` just off the object), with finite gradients. ``xp`` is the array
     module: ``jax.numpy`` (traceable, for the objective) or ``numpy`` (no dispatch or
     compilation, for one-off Q values).
     """
     excess = xp.maximum(distance - radius, 0.0)
-    return reward * xp.exp(excess * xp.log(xp.maximum(discount, _TINY)))
+    positive = discount > 0
+    log_discount = xp.log(xp.where(positive, discount, 1.0))
+    decay = xp.where(positive, xp.exp(excess * log_discount), xp.where(excess > 0, 0.0, 1.0))
+    return reward * decay
 
 
 def q_from_arrays(rewards, discounts, radii, distance, present, module_of, xp=jnp):
