@@ -125,3 +125,11 @@ def test_reproduce_figure_4_1_with_params(tmp_path):
         app, ["reproduce", "figure-4.1", "--out", str(tmp_path), "--params", "1,1,0.9"]
     )
     assert bad.exit_code != 0
+
+
+def test_experiment_on_a_missing_folder_is_a_clear_error(tmp_path):
+    for args in (["reproduce", "table-4.2"], ["reproduce", "figure-4.5"], ["demo"]):
+        result = runner.invoke(app, [*args, "--data", str(tmp_path / "nowhere"),
+                                     "--out", str(tmp_path / "out")])
+        assert result.exit_code == 2, (args, result.output)
+        assert "error" in result.output and "nowhere" in result.output

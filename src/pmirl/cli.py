@@ -11,6 +11,7 @@ Commands:
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -30,6 +31,16 @@ console = Console(stderr=True)
 Out = Annotated[Path, typer.Option("--out", help="Output folder.")]
 Seed = Annotated[int, typer.Option("--seed", help="Master random seed.")]
 Quiet = Annotated[bool, typer.Option("--quiet", help="No progress bars.")]
+
+
+@contextmanager
+def _user_errors():
+    """Bad input (a missing folder, a malformed file) ends with its message, not a traceback."""
+    try:
+        yield
+    except (ValueError, FileNotFoundError, NotADirectoryError) as err:
+        console.print(f"[red]error:[/red] {err}")
+        raise typer.Exit(2) from err
 
 
 def _done(summary: dict | None, out: Path) -> None:
@@ -113,7 +124,9 @@ def _data_experiment(name: str, data: Path, out: Path, quiet: bool, **fields) ->
 
     module = importlib.import_module(f"pmirl.experiments.{name}")
     config = module.Config(data=data, **fields)
-    _done(module.run(config, out, progress=not quiet), out)
+    with _user_errors():
+        summary = module.run(config, out, progress=not quiet)
+    _done(summary, out)
 
 
 @reproduce.command("table-4.2")
@@ -169,11 +182,8 @@ Subjects = Annotated[
 def _read(data: Path, fmt: str, subjects, tasks):
     from pmirl.data.io import read_trials
 
-    try:
+    with _user_errors():
         trials, report = read_trials(data, format=fmt, subjects=subjects, tasks=tasks)
-    except (ValueError, FileNotFoundError) as err:
-        console.print(f"[red]error:[/red] {err}")
-        raise typer.Exit(2) from err
     console.print(report.summary())
     return trials
 
@@ -271,7 +281,9 @@ def demo(
     from pmirl.experiments import demo as demo_module
 
     config = demo_module.Config(data=data, quick=quick, seed=seed)
-    _done(demo_module.run(config, out, progress=not quiet), out)
+    with _user_errors():
+        summary = demo_module.run(config, out, progress=not quiet)
+    _done(summary, out)
 
 
 def main() -> None:  # pragma: no cover - console entry point
