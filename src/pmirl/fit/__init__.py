@@ -29,6 +29,7 @@ def fit(
     intervals: str | None = None,
     level: float = 0.95,
     objective: Objective | None = None,
+    n_grid: int = 21,
     **options,
 ) -> FitResult:
     """Fit ``model`` to ``demos`` by maximising eq. 2.7 (eq. 2.5 when ``l1 == 0``).
@@ -42,6 +43,7 @@ def fit(
         intervals: None, ``"profile"`` or ``"hessian"`` (see :mod:`pmirl.fit.intervals`).
         level: coverage of the intervals.
         objective: a prebuilt :class:`Objective` for this model and data (saves compilation).
+        n_grid: grid points per parameter of the profile likelihood.
         **options: passed to the optimizer.
     """
     if method not in METHODS:
@@ -53,7 +55,7 @@ def fit(
     result = runner(objective, random_state=random_state, **options)
     if intervals == "profile":
         result.intervals, result.extra["profiles"] = profile_intervals(
-            objective, result.params, level=level
+            objective, result.params, level=level, n_grid=n_grid
         )
         result.interval_method = f"profile likelihood, {level:.0%}"
     elif intervals == "hessian":
