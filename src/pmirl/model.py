@@ -22,6 +22,7 @@ import numpy as np
 
 from pmirl._jax import jnp
 from pmirl.features import Features
+from pmirl.mdp import softmax_policy
 from pmirl.modules import Module
 
 
@@ -247,7 +248,4 @@ class ModularModel:
         """Softmax action probabilities ``[N, A]`` (thesis eq. 2.3)."""
         q = self.q_values(theta, features, prepared)
         _, _, _, eta = self.unpack(self.check_theta(theta))
-        z = eta * q
-        z = z - z.max(axis=1, keepdims=True)
-        p = np.exp(z)
-        return p / p.sum(axis=1, keepdims=True)
+        return softmax_policy(q, float(eta))

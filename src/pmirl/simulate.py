@@ -52,6 +52,7 @@ from pmirl.domains.navigation import (
 from pmirl.domains.navigation_env import STEP_LENGTH_M, NavigationEnv
 from pmirl.domains.scenes import Scene, generate_scene
 from pmirl.features import Features
+from pmirl.mdp import softmax_policy
 from pmirl.model import ModularModel, q_from_arrays
 from pmirl.modules import Module
 
@@ -118,10 +119,7 @@ class ModelAgent:
 
     def policy(self, features: Features) -> np.ndarray:
         """Softmax action probabilities ``[N, A]`` (thesis eq. 2.3)."""
-        z = self._arrays[3] * self.q_values(features)
-        z = z - z.max(axis=1, keepdims=True)
-        p = np.exp(z)
-        return p / p.sum(axis=1, keepdims=True)
+        return softmax_policy(self.q_values(features), self._arrays[3])
 
 
 def synthetic_model(eta_max: float = 1000.0) -> ModularModel:

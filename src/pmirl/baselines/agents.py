@@ -25,6 +25,7 @@ from scipy.special import log_softmax
 
 from pmirl.domains.navigation import NavigationDecisions
 from pmirl.features import Demonstrations, Features
+from pmirl.mdp import softmax_policy
 from pmirl.metrics import angular_difference_deg
 from pmirl.model import ModularModel
 
@@ -56,11 +57,6 @@ def _actions(data: AgentData, actions) -> np.ndarray:
     if actions.shape != (n,):
         raise ValueError(f"actions must have shape ({n},), got {actions.shape}")
     return actions.astype(np.int64)
-
-
-def softmax_policy(q: np.ndarray, eta: float) -> np.ndarray:
-    """``exp(eta q) / sum exp(eta q)`` per row (thesis eq. 2.3), computed stably."""
-    return np.exp(log_softmax(eta * np.asarray(q, dtype=np.float64), axis=1))
 
 
 def _log_likelihood(q: np.ndarray, actions: np.ndarray, eta: float) -> float:
