@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from _trials import assert_same_trials
 
 from pmirl.data.io import detect_format, read_trials
 from pmirl.data.table import find_tables, read_table, read_table_dir, write_table
@@ -196,30 +197,6 @@ def _random_trial(subject: str, number: int, n: int, rng, float_t: bool = False)
     )
 
 
-def _assert_same(got: list[Trial], expected: list[Trial]) -> None:
-    assert [(tr.subject, tr.trial, tr.task) for tr in got] == [
-        (tr.subject, tr.trial, tr.task) for tr in expected
-    ]
-    for a, b in zip(got, expected, strict=True):
-        for name in (
-            "t",
-            "position",
-            "heading_deg",
-            "targets",
-            "target_removed_at",
-            "obstacles",
-            "obstacle_removed_at",
-            "path",
-            "end",
-            "target_radius",
-            "obstacle_radius",
-        ):
-            x, y = getattr(a, name), getattr(b, name)
-            assert (x is None) == (y is None), name
-            if x is not None:
-                np.testing.assert_array_equal(x, y, err_msg=name)
-
-
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_write_then_read_round_trip(tmp_path, suffix):
     rng = np.random.default_rng(7)
@@ -231,7 +208,7 @@ def test_write_then_read_round_trip(tmp_path, suffix):
     ]
     write_table(trials, tmp_path / f"samples{suffix}", tmp_path / f"objects{suffix}")
     got, report = read_trials(tmp_path)
-    _assert_same(got, trials)
+    assert_same_trials(got, trials)
     assert report.n_samples_used == 10 + 6 + 8 + 5
 
 

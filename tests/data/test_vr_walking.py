@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _trials import assert_same_trials
 
 from pmirl.data.io import read_trials
 from pmirl.data.trial import Trial
@@ -307,30 +308,6 @@ def _trial(subject, number, n, rng, removed=None, end=True, heading=True):
         path=path,
         end=path[-1] if end else None,
     )
-
-
-def assert_same_trials(got: list[Trial], expected: list[Trial]) -> None:
-    assert [(tr.subject, tr.trial, tr.task) for tr in got] == [
-        (tr.subject, tr.trial, tr.task) for tr in expected
-    ]
-    for a, b in zip(got, expected, strict=True):
-        for name in (
-            "t",
-            "position",
-            "heading_deg",
-            "targets",
-            "target_removed_at",
-            "obstacles",
-            "obstacle_removed_at",
-            "path",
-            "end",
-            "target_radius",
-            "obstacle_radius",
-        ):
-            x, y = getattr(a, name), getattr(b, name)
-            assert (x is None) == (y is None), name
-            if x is not None:
-                np.testing.assert_array_equal(x, y, err_msg=f"{a.source}: {name}")
 
 
 def test_write_then_read_round_trip(tmp_path):
