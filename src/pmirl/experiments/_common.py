@@ -24,7 +24,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
@@ -46,14 +46,34 @@ def spawn_rngs(seed: int, n: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in spawn_seeds(seed, n)]
 
 
-@contextmanager
-def progress(total: int, description: str, enabled: bool = True) -> Iterator[Callable[..., None]]:
-    """A ``rich`` progress bar over ``total`` steps; yields ``advance(n=1, description=None)``.
+class Advance:
+    """What :func:`progress` yields: call it to advance the bar (``advance(n=1,
+    description=None)``); :meth:`set_total` changes the total once it is known."""
 
-    With ``enabled=False`` nothing is printed and ``advance`` does nothing.
+    def __init__(self, bar=None, task=None) -> None:
+        self._bar, self._task = bar, task
+
+    def __call__(self, n: int = 1, description: str | None = None) -> None:
+        if self._bar is None:
+            return
+        if description is None:
+            self._bar.advance(self._task, n)
+        else:
+            self._bar.update(self._task, advance=n, description=description)
+
+    def set_total(self, total: int) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, total=max(int(total), 1))
+
+
+@contextmanager
+def progress(total: int, description: str, enabled: bool = True) -> Iterator[Advance]:
+    """A ``rich`` progress bar over ``total`` steps; yields an :class:`Advance`.
+
+    With ``enabled=False`` nothing is printed and advancing does nothing.
     """
     if not enabled:
-        yield lambda n=1, description=None: None
+        yield Advance()
         return
     from rich.progress import (
         BarColumn,
@@ -61,6 +81,7 @@ def progress(total: int, description: str, enabled: bool = True) -> Iterator[Cal
         Progress,
         TextColumn,
         TimeElapsedColumn,
+        TimeRemainingColumn,
     )
 
     with Progress(
@@ -68,17 +89,10 @@ def progress(total: int, description: str, enabled: bool = True) -> Iterator[Cal
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
+        TimeRemainingColumn(),
         transient=False,
     ) as bar:
-        task = bar.add_task(description, total=total)
-
-        def advance(n: int = 1, description: str | None = None) -> None:
-            if description is None:
-                bar.advance(task, n)
-            else:
-                bar.update(task, advance=n, description=description)
-
-        yield advance
+        yield Advance(bar, bar.add_task(description, total=total))
 
 
 def to_jsonable(value):

@@ -41,8 +41,6 @@ import importlib.util
 import inspect
 import json
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,6 +51,7 @@ from pmirl.domains.navigation import NavigationConfig, decisions
 from pmirl.evaluate import evaluate_decisions, evaluation_table, n_fits
 from pmirl.experiments import figure_4_4, figure_4_5
 from pmirl.experiments._common import fmt, markdown_table, spawn_seeds, to_jsonable, write_json
+from pmirl.experiments._common import progress as progress_bar
 from pmirl.experiments.figure_4_4 import MODULE_NAMES, TASK_NAMES, TaskFit
 from pmirl.fit import METHODS
 from pmirl.navigation_fit import navigation_model
@@ -343,53 +342,6 @@ def _other_figure(name: str, data_dir: Path, trials: list, settings: dict, out: 
 # ----- the demo -------------------------------------------------------------------------------
 
 
-class _Bar:
-    """One rich progress bar whose total can change (the demo learns it after reading)."""
-
-    def __init__(self, progress=None) -> None:
-        self._progress = progress
-        self._task = progress.add_task("pmirl demo", total=1) if progress else None
-
-    def set_total(self, total: int) -> None:
-        if self._progress:
-            self._progress.update(self._task, total=max(int(total), 1))
-
-    def advance(self, n: int = 1, description: str | None = None) -> None:
-        if not self._progress:
-            return
-        if description is None:
-            self._progress.advance(self._task, n)
-        else:
-            self._progress.update(self._task, advance=n, description=description)
-
-    def finish(self) -> None:
-        if self._progress:
-            total = self._progress.tasks[0].total
-            self._progress.update(self._task, completed=total, description="pmirl demo: done")
-
-
-@contextmanager
-def _bar(enabled: bool) -> Iterator[_Bar]:
-    """A :class:`_Bar` (rich, like :func:`pmirl.experiments._common.progress`), or a silent one."""
-    if not enabled:
-        yield _Bar()
-        return
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), TimeRemainingColumn()) as progress:
-        bar = _Bar(progress)
-        yield bar
-        bar.finish()
-
-
 def _rel(path: str | Path, out: Path) -> str:
     try:
         return Path(path).resolve().relative_to(out.resolve()).as_posix()
@@ -418,22 +370,22 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> dict:
     simulated = config.data is None
     n_tasks_guess = len(settings["tasks"] or (1, 2, 3, 4))
     n_sim = n_tasks_guess * settings["n_subjects"] * settings["n_trials"] if simulated else 0
-    with _bar(progress) as bar:
+    with progress_bar(1, "pmirl demo", enabled=progress) as advance:
         # 1-2. Data (the bar's total is set once the data are known).
-        bar.set_total(n_sim + 1)
+        advance.set_total(n_sim + 1)
         tick = time.perf_counter()
         if simulated:
-            bar.advance(0, description=f"simulating {n_sim} walks, writing, reading back")
+            advance(0, description=f"simulating {n_sim} walks, writing, reading back")
             trials, truth, data_info = simulate(settings, out)
             data_dir = Path(data_info["read_from"])
         else:
             data_dir, truth = _given_data(config.data)
-            bar.advance(0, description=f"reading {data_dir}")
+            advance(0, description=f"reading {data_dir}")
             trials, report = read_trials(data_dir, subjects=config.subjects,
                                          tasks=config.tasks)
             data_info = {"read_from": str(data_dir), "read_report": report.summary(),
                          "notes": list(report.notes)}
-        bar.advance(n_sim + 1)
+        advance(n_sim + 1)
         timings["data"] = time.perf_counter() - tick
         if not trials:
             raise ValueError(f"{data_dir}: no trials")
@@ -449,14 +401,13 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> dict:
         fig45 = figure_4_5.Config(data=data_dir, method=settings["method"], seed=seeds[2],
                                   walks_per_trial=settings["walks_per_trial"],
                                   dpi=settings["dpi"])
-        bar.set_total(
+        advance.set_total(
             n_sim + 1
             + sum(n_fits(1, len(model.modules), folds[t], False) for t in tasks)
             + figure_4_4.n_steps(fig44, trials, fits={0: None})
             + figure_4_5.n_steps(fig45, trials, fits={0: None})
             + (len(OTHER_FIGURES) if settings["other_figures"] else 0) + 1
         )
-        advance = bar.advance
         evaluation: dict[str, dict] = {}
         per_task: dict[int, dict] = {}
         fits: dict[int, TaskFit] = {}
