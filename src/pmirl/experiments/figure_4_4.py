@@ -47,11 +47,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pmirl.data.io import read_trials
 from pmirl.data.trial import ReadReport, Trial
 from pmirl.domains.navigation import NavigationConfig, decisions
 from pmirl.domains.scenes import scene_from_trial
 from pmirl.experiments import _common
+from pmirl.experiments._common import load_trials as _load_trials
 from pmirl.experiments._common import spawn_seeds, to_jsonable, write_csv, write_json
 from pmirl.fit import METHODS
 from pmirl.model import ModularModel
@@ -161,22 +161,9 @@ def check_common(config) -> None:
 
 
 def load_trials(config) -> tuple[list[Trial], ReadReport]:
-    """The trials of ``config.data`` (its ``subjects``, ``tasks`` and cut-offs).
-
-    Raises:
-        ValueError: no trials were read.
-    """
-    trials, report = read_trials(
-        config.data,
-        subjects=config.subjects,
-        tasks=config.tasks,
-        drop_first=config.drop_first,
-        drop_last=config.drop_last,
-    )
-    if not trials:
-        raise ValueError(f"{config.data}: no trials read (subjects {config.subjects}, "
-                         f"tasks {config.tasks})")
-    return trials, report
+    """The trials of ``config.data`` (its ``subjects``, ``tasks`` and cut-offs)."""
+    return _load_trials(config.data, config.subjects, config.tasks, config.drop_first,
+                        config.drop_last)
 
 
 def tasks_in(trials: Sequence[Trial], tasks: Sequence[int] | None = None) -> list[int]:

@@ -48,11 +48,11 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
-from pmirl.data.io import read_trials
 from pmirl.data.trial import Trial
 from pmirl.domains.navigation import NavigationConfig, decisions
 from pmirl.experiments import _common
 from pmirl.experiments._common import fmt, markdown_table, write_csv, write_json
+from pmirl.experiments._common import load_trials as _load_trials
 from pmirl.fit import METHODS, FitResult
 from pmirl.model import ModularModel
 from pmirl.modules import Module
@@ -588,10 +588,8 @@ def plot(results: dict[int, dict], config: Config, path: Path, mode: str) -> Pat
 
 def load_trials(config: Config) -> list[Trial]:
     """The trials of ``config.data`` for the configured tasks and subjects."""
-    if config.data is None:
-        raise ValueError("Config.data is not set: give the data folder (or pass trials to run)")
-    trials, _ = read_trials(config.data, subjects=config.subjects, tasks=config.tasks,
-                            drop_first=config.drop_first, drop_last=config.drop_last)
+    trials, _ = _load_trials(config.data, config.subjects, config.tasks, config.drop_first,
+                                  config.drop_last)
     return trials
 
 

@@ -33,11 +33,11 @@ import numpy as np
 from scipy.stats import f_oneway, kruskal
 from scipy.stats import t as student_t
 
-from pmirl.data.io import read_trials
 from pmirl.data.trial import Trial
 from pmirl.domains.navigation import NavigationConfig, decisions
 from pmirl.experiments import _common
 from pmirl.experiments._common import fmt, markdown_table, spawn_seeds, write_csv, write_json
+from pmirl.experiments._common import load_trials as _load_trials
 from pmirl.experiments.recovery import DISCOUNTS, WEIGHTS, derived_intervals
 from pmirl.fit import METHODS
 from pmirl.navigation_fit import (
@@ -309,11 +309,9 @@ def plot(summary: list[dict], trial_rows: list[dict], config: Config, path: Path
 
 
 def load_trials(config: Config) -> list[Trial]:
-    """The trials of ``config.data`` for the task and subjects."""
-    if config.data is None:
-        raise ValueError("Config.data is not set: give the data folder (or pass trials to run)")
-    trials, _ = read_trials(config.data, subjects=config.subjects, tasks=[config.task],
-                            drop_first=config.drop_first, drop_last=config.drop_last)
+    """The trials of ``config.data`` for the configured tasks and subjects."""
+    trials, _ = _load_trials(config.data, config.subjects, [config.task], config.drop_first,
+                                  config.drop_last)
     return trials
 
 
