@@ -36,6 +36,7 @@ CORE = (
     "pmirl.thesis",
     "pmirl._jax",
     "pmirl._threads",
+    "pmirl._arrays",
 )
 """The domain-free core (a name covers its package's modules)."""
 NOT_CORE = (

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pmirl._arrays import axis_length
+
 
 @dataclass(frozen=True)
 class Features:
@@ -69,17 +71,9 @@ class Features:
         object.__setattr__(self, "module_of", module_of)
         object.__setattr__(self, "module_names", names)
 
-    @property
-    def n_decisions(self) -> int:
-        return self.distance.shape[0]
-
-    @property
-    def n_actions(self) -> int:
-        return self.distance.shape[1]
-
-    @property
-    def n_objects(self) -> int:
-        return self.distance.shape[2]
+    n_decisions = axis_length("distance", 0, "N: decisions.")
+    n_actions = axis_length("distance", 1, "A: actions per decision.")
+    n_objects = axis_length("distance", 2, "O: object slots per decision.")
 
     @property
     def n_modules(self) -> int:

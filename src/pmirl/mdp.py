@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pmirl._arrays import axis_length
 from pmirl.softmax import softmax_policy  # noqa: F401  (the Boltzmann policy of eq. 2.3)
 
 #: Grid moves as ``(drow, dcol)``, in action order: up, down, left, right. Row 0 is the top row,
@@ -114,13 +115,8 @@ class TabularMDP:
         object.__setattr__(self, "gamma", gamma)
         object.__setattr__(self, "terminal", terminal)
 
-    @property
-    def n_states(self) -> int:
-        return self.transitions.shape[0]
-
-    @property
-    def n_actions(self) -> int:
-        return self.transitions.shape[1]
+    n_states = axis_length("transitions", 0, "S: states.")
+    n_actions = axis_length("transitions", 1, "A: actions.")
 
     @property
     def reward_sa(self) -> np.ndarray:

@@ -4,15 +4,28 @@ A study is many independent units of work. :func:`map_units` runs ``fn(unit, see
 unit and returns the results in the units' order:
 
 - on an existing Dask cluster (``scheduler="tcp://host:8786"``, or a ``distributed.Client``);
-- else on a local cluster of ``workers`` processes (default: the machine's cores), one thread
-  each (JAX and BLAS use their own threads);
-- or in this process, without Dask, when ``workers=1`` and no cluster is given.
+- on a local cluster of ``workers`` processes, one thread each (JAX and BLAS use their own
+  threads);
+- in this process, without Dask, when none is given (or ``workers=1``): the default.
 
-Each unit's seed comes from the study seed and the unit's key only (:func:`unit_seed`), never
-from the order or place it runs in: results are identical whatever the number of workers or
-their order. A worker that dies mid-run loses nothing: the scheduler reruns its units on
-another worker (Dask's ``allowed-failures``), and since a unit is a pure function of its input
-and seed, the rerun gives the same result (tested by killing a worker process).
+A command or a script chooses the cluster once for everything it runs with :func:`cluster`::
+
+    with parallel.cluster(scheduler="tcp://host:8786"):   # or workers=2, or client=...
+        study = fit_subjects(trials)                       # the groups run on the cluster
+
+Every study-level loop of the package (the groups of :func:`pmirl.navigation.study.fit_subjects`
+and :func:`pmirl.navigation.fit.fit_study`, the pooled task fits of Figures 4.4 and 4.5, the
+tasks of :func:`pmirl.navigation.evaluate.evaluate_study`, the trials and subjects of Figure
+4.7, the replications of parameter recovery) goes through :func:`map_units`, so it runs where
+the innermost :func:`cluster` block says; an explicit ``client`` / ``scheduler`` / ``workers``
+argument to :func:`map_units` wins over the block.
+
+Each unit's seed comes from the study seed and the unit's key only (:func:`unit_seed`), or is
+part of the unit itself, never from the order or place it runs in: results are identical
+whatever the number of workers or their order. A worker that dies mid-run loses nothing: the
+scheduler reruns its units on another worker (Dask's ``allowed-failures``), and since a unit is
+a pure function of its input and seed, the rerun gives the same result (tested by killing a
+worker process).
 
 Dask is an optional dependency (``pip install 'pmirl[dask]'``).
 """
@@ -24,6 +37,7 @@ import os
 import zlib
 from collections.abc import Callable, Hashable, Iterator, Mapping
 from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -95,6 +109,45 @@ def dask_client(
         yield local
 
 
+_ACTIVE: ContextVar[Any] = ContextVar("pmirl_parallel_client", default=None)
+"""The ``distributed.Client`` of the innermost :func:`cluster` block (None: in this process)."""
+
+
+@contextmanager
+def cluster(
+    client: Any = None, scheduler: str | None = None, workers: int | None = None
+) -> Iterator[Any]:
+    """Run every :func:`map_units` of the block (without cluster arguments of its own) on a
+    Dask cluster: ``client``, the scheduler at ``scheduler``, or a new local cluster of
+    ``workers`` processes (started once for the block, closed on exit).
+
+    With none of the three, or ``workers=1``, the block runs in this process (the default:
+    the same as no block). Yields the client (None in this process).
+    """
+    if client is None and scheduler is None and workers in (None, 1):
+        token = _ACTIVE.set(None)
+        try:
+            yield None
+        finally:
+            _ACTIVE.reset(token)
+        return
+    with dask_client(client, scheduler, workers) as dask:
+        token = _ACTIVE.set(dask)
+        try:
+            yield dask
+        finally:
+            _ACTIVE.reset(token)
+
+
+def active_client() -> Any:
+    """The client of the innermost :func:`cluster` block, or None (units run in this process)."""
+    return _ACTIVE.get()
+
+
+def _no_progress(*_args, **_kwargs) -> None:
+    return None
+
+
 def map_units(
     fn: Callable[[Any, int], T],
     units: Mapping[Hashable, Any],
@@ -102,6 +155,7 @@ def map_units(
     client: Any = None,
     scheduler: str | None = None,
     workers: int | None = None,
+    advance: Callable[..., None] | None = None,
 ) -> dict[Hashable, T]:
     """``{key: fn(unit, unit_seed(seed, key))}`` for every unit, in the units' order.
 
@@ -111,15 +165,30 @@ def map_units(
         seed: the study seed.
         client: a ``distributed.Client`` to use (it stays open).
         scheduler: address of a running Dask scheduler (e.g. ``"tcp://10.0.0.1:8786"``).
-        workers: size of the local cluster when neither is given (default: the cores);
-            ``workers=1`` runs in this process, without Dask.
+        workers: size of a local cluster started for this call (``workers=1``: in this
+            process).
+        advance: called once per finished unit (a progress bar's step).
+
+    With none of ``client``, ``scheduler``, ``workers``: the cluster of the innermost
+    :func:`cluster` block, else this process.
     """
     keys = list(units)
     seeds = [unit_seed(seed, k) for k in keys]
+    advance = advance or _no_progress
+    if client is None and scheduler is None and workers is None:
+        client = active_client()
+        if client is None:
+            workers = 1
     if client is None and scheduler is None and workers == 1:
-        return {k: fn(units[k], s) for k, s in zip(keys, seeds, strict=True)}
+        out = {}
+        for k, s in zip(keys, seeds, strict=True):
+            out[k] = fn(units[k], s)
+            advance()
+        return out
     with dask_client(client, scheduler, workers) as dask:
         futures = dask.map(fn, [units[k] for k in keys], seeds, pure=False)
+        for _ in _distributed().as_completed(futures):
+            advance()
         results = dask.gather(futures)
     return dict(zip(keys, results, strict=True))
 

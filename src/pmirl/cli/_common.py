@@ -16,16 +16,24 @@ Conventions every command follows (one place, so they cannot drift apart):
   the traceback instead.
 - Cut-offs (``--cutoff-start``, ``--cutoff-end``) are an analysis setting with one default
   for both formats (:data:`pmirl.data.trial.DEFAULT_CUTOFFS`, the thesis's 5 and 15 samples).
+- Options that travel together are :class:`OptionGroup` s, added to a command by
+  :func:`with_options` and handed to it as one object: :data:`READING` (``--format``,
+  ``--subjects``, the cut-offs: a :class:`Reading`), :data:`CUTOFFS`, :data:`RUN` (``--seed``,
+  ``--quiet``, ``--force``: a :class:`Run`) and :data:`DASK` (``--scheduler``, ``--workers``:
+  a :class:`Cluster`, the Dask cluster of every command that fits more than one model).
 """
 
 from __future__ import annotations
 
+import inspect
 import os
 import sys
+from collections.abc import Callable
 from contextlib import contextmanager
+from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -130,6 +138,119 @@ CutoffEnd = Annotated[
 ]
 CUTOFF_START, CUTOFF_END = DEFAULT_CUTOFFS
 """Defaults of :data:`CutoffStart` and :data:`CutoffEnd` (both formats)."""
+
+
+# ----- option groups -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OptionGroup:
+    """Options several commands take, handed to a command as one object (:func:`with_options`).
+
+    Attributes:
+        name: the command's keyword that receives the object.
+        build: the object of the options' values (called with them as keywords).
+        options: ``(parameter, annotation, default)`` of each option, in ``--help`` order.
+    """
+
+    name: str
+    build: Callable[..., Any]
+    options: tuple[tuple[str, Any, Any], ...]
+
+    def value(self, values: dict) -> Any:
+        """The group's object; its options' values are taken out of ``values``."""
+        return self.build(**{name: values.pop(name) for name, _, _ in self.options})
+
+
+def with_options(*groups: OptionGroup) -> Callable:
+    """Decorator: the command takes every option of ``groups`` (after its own) and receives
+    one object per group, by the group's name.
+
+    ``@with_options(READING, RUN)`` on ``def fit(data, ..., reading: Reading, run: Run)`` gives
+    ``pmirl fit --format ... --seed ... --force`` and calls ``fit(data, ..., reading=Reading(...),
+    run=Run(...))``.
+    """
+    names = {g.name for g in groups}
+
+    def decorate(command: Callable) -> Callable:
+        own = inspect.signature(command, eval_str=True).parameters.values()
+        parameters = [p for p in own if p.name not in names] + [
+            inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=kind, default=d)
+            for g in groups
+            for name, kind, d in g.options
+        ]
+
+        def run(**values: Any) -> Any:
+            grouped = {g.name: g.value(values) for g in groups}
+            return command(**values, **grouped)
+
+        for attribute in ("__name__", "__qualname__", "__module__", "__doc__"):
+            setattr(run, attribute, getattr(command, attribute))
+        run.__signature__ = inspect.Signature(parameters)
+        run.__annotations__ = {p.name: p.annotation for p in parameters}
+        return run
+
+    return decorate
+
+
+@dataclass(frozen=True)
+class Reading:
+    """How a command reads its data: ``--format``, ``--subjects`` and the cut-offs."""
+
+    fmt: str = "auto"
+    subjects: list[str] | None = None
+    cutoffs: tuple[int, int] = DEFAULT_CUTOFFS
+
+    def read(self, data: Path, tasks, quiet: bool = False):
+        """The trials of ``tasks`` (None: all) and the read report (:func:`_read`)."""
+        return _read(data, self.fmt, self.subjects, tasks, self.cutoffs, quiet)
+
+
+@dataclass(frozen=True)
+class Run:
+    """``--seed``, ``--quiet`` and ``--force``."""
+
+    seed: int = 0
+    quiet: bool = False
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """``--scheduler`` / ``--workers``: where the command's work units run
+    (:func:`pmirl.parallel.cluster`; neither: in this process)."""
+
+    scheduler: str | None = None
+    workers: int | None = None
+
+    def context(self):
+        """The :func:`pmirl.parallel.cluster` block the command runs in."""
+        from pmirl import parallel
+
+        return parallel.cluster(scheduler=self.scheduler, workers=self.workers)
+
+
+_CUTOFF_OPTIONS = (
+    ("cutoff_start", CutoffStart, CUTOFF_START),
+    ("cutoff_end", CutoffEnd, CUTOFF_END),
+)
+CUTOFFS = OptionGroup(
+    "cutoffs", lambda cutoff_start, cutoff_end: (cutoff_start, cutoff_end), _CUTOFF_OPTIONS
+)
+"""``--cutoff-start``, ``--cutoff-end`` -> ``cutoffs: tuple[int, int]``."""
+READING = OptionGroup(
+    "reading",
+    lambda fmt, subjects, cutoff_start, cutoff_end: Reading(
+        str(fmt), subjects, (cutoff_start, cutoff_end)
+    ),
+    (("fmt", Format, ReadFormat.auto), ("subjects", Subjects, None), *_CUTOFF_OPTIONS),
+)
+"""``--format``, ``--subjects``, the cut-offs -> ``reading: Reading``."""
+RUN = OptionGroup("run", Run, (("seed", Seed, 0), ("quiet", Quiet, False), ("force", Force, False)))
+"""``--seed``, ``--quiet``, ``--force`` -> ``run: Run``."""
+DASK = OptionGroup("cluster", Cluster, (("scheduler", Scheduler, None), ("workers", Workers, None)))
+"""``--scheduler``, ``--workers`` -> ``cluster: Cluster`` (every command that fits more than one
+model)."""
 
 
 # ----- errors --------------------------------------------------------------------------------

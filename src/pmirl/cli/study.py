@@ -17,31 +17,29 @@ import typer
 from rich.markup import escape
 
 from pmirl.cli._common import (
-    CUTOFF_END,
-    CUTOFF_START,
+    CUTOFFS,
+    DASK,
+    READING,
+    RUN,
     By,
-    CutoffEnd,
-    CutoffStart,
+    Cluster,
     Force,
-    Format,
     Grouping,
     Intervals,
     Method,
     Optimizer,
     Out,
     Quiet,
-    ReadFormat,
-    Scheduler,
+    Reading,
+    Run,
     Seed,
-    Subjects,
     Tasks,
-    Workers,
     _done,
     _json,
-    _read,
     check_file_outputs,
     check_output,
     console,
+    with_options,
 )
 from pmirl.cli.tables import evaluate_rows, fit_rows, forest_label
 
@@ -93,38 +91,39 @@ def _warn_not_identified(fits: list[dict]) -> None:
             )
 
 
+@with_options(READING, RUN, DASK)
 def fit_command(
     data: DataArg,
     out: OutFile = Path("fit.json"),
-    fmt: Format = ReadFormat.auto,
     task: Tasks = None,
-    subjects: Subjects = None,
     by: By = Grouping.pooled,
     method: Method = Optimizer.cmaes,
     l1: Annotated[float, typer.Option(min=0.0, help="L1 weight on the rewards (eq. 2.7).")] = 0.0,
     radius: Annotated[bool, typer.Option(help="Fit a radius per module.")] = False,
     fixed_eta: Annotated[bool, typer.Option(help="Fix eta at 1 (the thesis).")] = False,
     intervals: Intervals = None,
-    cutoff_start: CutoffStart = CUTOFF_START,
-    cutoff_end: CutoffEnd = CUTOFF_END,
-    seed: Seed = 0,
-    quiet: Quiet = False,
-    force: Force = False,
+    *,
+    reading: Reading,
+    run: Run,
+    cluster: Cluster,
 ) -> None:
     """Fit the modular navigation model (target, obstacle, path) to walking data."""
     from pmirl.navigation.fit import FitSettings, fit_study, navigation_model
     from pmirl.plots import forest_plot
 
-    paths = check_file_outputs(out, (".csv", ".png"), force)
+    paths = check_file_outputs(out, (".csv", ".png"), run.force)
     settings = FitSettings(
         method=str(method),
         l1=l1,
-        random_state=seed,
+        random_state=run.seed,
         intervals=None if intervals is None else str(intervals),
     )
     model = navigation_model(estimate_eta=not fixed_eta, radius=radius)
-    trials, report = _read(data, fmt, subjects, task, (cutoff_start, cutoff_end), quiet)
-    study = fit_study(trials, by=str(by), model=model, settings=settings, progress=not quiet)
+    trials, report = reading.read(data, task, run.quiet)
+    with cluster.context():
+        study = fit_study(
+            trials, by=str(by), model=model, settings=settings, progress=not run.quiet
+        )
     _record_read(study, data, report)
     _warn_not_identified(study["fits"])
     print(study["table"])
@@ -136,38 +135,28 @@ def fit_command(
     _write_outputs(paths, study, rows, figure)
 
 
+@with_options(READING, RUN, DASK)
 def evaluate_command(
     data: DataArg,
     out: OutFile = Path("evaluate.json"),
-    fmt: Format = ReadFormat.auto,
     task: Tasks = None,
-    subjects: Subjects = None,
     folds: Annotated[int, typer.Option(min=0, help="Cross-validation folds over trials.")] = 5,
     importance: Annotated[bool, typer.Option(help="Module importance (refits).")] = True,
     method: Method = Optimizer.cmaes,
-    cutoff_start: CutoffStart = CUTOFF_START,
-    cutoff_end: CutoffEnd = CUTOFF_END,
-    seed: Seed = 0,
-    quiet: Quiet = False,
-    force: Force = False,
-    scheduler: Scheduler = None,
-    workers: Workers = None,
+    *,
+    reading: Reading,
+    run: Run,
+    cluster: Cluster,
 ) -> None:
     """Modular vs Reflex vs Random: angular difference and log likelihood, in-sample and CV."""
     from pmirl.navigation.evaluate import EvalSettings, evaluate_study
     from pmirl.plots import agent_comparison
 
-    paths = check_file_outputs(out, (".csv", ".png"), force)
-    settings = EvalSettings(folds=folds, seed=seed, importance=importance, method=str(method))
-    trials, report = _read(data, fmt, subjects, task, (cutoff_start, cutoff_end), quiet)
-    study = evaluate_study(
-        trials,
-        task=task,
-        settings=settings,
-        progress=not quiet,
-        scheduler=scheduler,
-        workers=workers,
-    )
+    paths = check_file_outputs(out, (".csv", ".png"), run.force)
+    settings = EvalSettings(folds=folds, seed=run.seed, importance=importance, method=str(method))
+    trials, report = reading.read(data, task, run.quiet)
+    with cluster.context():
+        study = evaluate_study(trials, task=task, settings=settings, progress=not run.quiet)
     _record_read(study, data, report)
     print(study["table"])
     rows = evaluate_rows(study)
@@ -210,25 +199,26 @@ def simulate_command(
             console.print(f"{name}: {path}", markup=False, highlight=False, soft_wrap=True)
 
 
+@with_options(CUTOFFS, RUN, DASK)
 def demo(
     out: Out = Path("pmirl-demo"),
     data: Annotated[Path | None, typer.Option(help="Real data folder (vr-walking layout).")] = None,
     quick: Annotated[bool, typer.Option(help="A smaller run, for a smoke test.")] = False,
-    cutoff_start: CutoffStart = CUTOFF_START,
-    cutoff_end: CutoffEnd = CUTOFF_END,
-    seed: Seed = 0,
-    quiet: Quiet = False,
-    force: Force = False,
+    *,
+    cutoffs: tuple[int, int],
+    run: Run,
+    cluster: Cluster,
 ) -> None:
     """The main job: simulate a small study (or read --data), fit, evaluate, draw, report.
 
     The cut-offs apply to --data; the demo's own simulated study is read whole.
     """
-    check_output(out, "dir", force)
+    check_output(out, "dir", run.force)
     from pmirl.experiments import demo as demo_module
 
     config = demo_module.Config(
-        data=data, quick=quick, seed=seed, drop_first=cutoff_start, drop_last=cutoff_end
+        data=data, quick=quick, seed=run.seed, drop_first=cutoffs[0], drop_last=cutoffs[1]
     )
-    summary = demo_module.run(config, out, progress=not quiet)
+    with cluster.context():
+        summary = demo_module.run(config, out, progress=not run.quiet)
     _done(summary, out)

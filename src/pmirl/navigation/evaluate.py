@@ -59,7 +59,7 @@ from pmirl.navigation.fit import (
     tasks_of,
     without_module,
 )
-from pmirl.parallel import map_units
+from pmirl.parallel import active_client, map_units
 from pmirl.report import fmt, markdown_table, spawn_seeds, to_jsonable
 from pmirl.report import progress as progress_bar
 from pmirl.softmax import per_decision_log_likelihood, softmax_policy
@@ -470,7 +470,8 @@ def evaluate_study(
         progress: show a progress bar (stderr).
         scheduler, workers: run the tasks as Dask work units (:func:`pmirl.parallel.map_units`)
             on the scheduler at this address, or on a local cluster of ``workers`` processes;
-            neither: in this process. The results are the same either way.
+            neither: the cluster of an enclosing :func:`pmirl.parallel.cluster` block, else
+            in this process. The results are the same either way.
 
     Returns:
         A JSON-ready dict: ``settings``, ``tasks`` (task -> :func:`evaluate_decisions` result
@@ -484,7 +485,7 @@ def evaluate_study(
     results = {}
     total = settings.n_fits(len(tasks), len(model.modules))
     units = {t: ([tr for tr in trials if tr.task == t], config, model, settings) for t in tasks}
-    if scheduler is not None or workers is not None:
+    if scheduler is not None or workers is not None or active_client() is not None:
         done = map_units(_evaluate_task, units, scheduler=scheduler, workers=workers)
         results = {str(t): result for t, result in done.items()}
     else:

@@ -183,6 +183,20 @@ class FitSettings:
         return {**dataclasses.asdict(self), "options": to_jsonable(self.optimizer_options)}
 
 
+def check_optimizer(method: str, n_starts: int = 1, where: str = "") -> None:
+    """Checks of an optimizer's settings: ``method`` one of :data:`pmirl.fitting.METHODS`,
+    ``n_starts`` (L-BFGS starts) at least 1.
+
+    Raises:
+        ValueError: naming ``where`` (e.g. the settings' class), the setting and its value.
+    """
+    prefix = f"{where}: " if where else ""
+    if method not in METHODS:
+        raise ValueError(f"{prefix}method must be one of {METHODS}, got {method!r}")
+    if n_starts < 1:
+        raise ValueError(f"{prefix}n_starts must be >= 1, got {n_starts}")
+
+
 @dataclasses.dataclass
 class ScaledFit:
     """Settings of a scaled-reward fit (eta estimated, ``|eta * w_m| <= eta_max``).
@@ -204,15 +218,12 @@ class ScaledFit:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        if self.method not in METHODS:
-            raise ValueError(f"{name}: method must be one of {METHODS}, got {self.method!r}")
+        check_optimizer(self.method, self.n_starts, name)
         if not self.eta_max > 0:
             raise ValueError(f"{name}: eta_max must be positive, got {self.eta_max}")
         self.discount_bounds = tuple(float(b) for b in self.discount_bounds)
         if not 0.0 <= self.discount_bounds[0] < self.discount_bounds[1] <= 1.0:
             raise ValueError(f"{name}: bad discount_bounds {self.discount_bounds}")
-        if self.n_starts < 1:
-            raise ValueError(f"{name}: n_starts must be >= 1, got {self.n_starts}")
 
     def model(self) -> ModularModel:
         """The navigation model: eta estimated, rewards and discounts within the bounds."""

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pmirl.fitting import METHODS
 from pmirl.fitting.intervals import fit_intervals
 from pmirl.model import ModularModel
 from pmirl.navigation.fit import (
@@ -22,6 +21,7 @@ from pmirl.navigation.fit import (
     WEIGHT_NAMES,
     FitSettings,
     TaskFit,
+    check_optimizer,
     fit_decisions,
 )
 from pmirl.thesis import MODULE_NAMES
@@ -54,10 +54,7 @@ class RecoverySettings:
     zero_reward: float = 0.05
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        if self.n_starts < 1:
-            raise ValueError(f"n_starts must be >= 1, got {self.n_starts}")
+        check_optimizer(self.method, self.n_starts)
         if not 0.0 < self.level < 1.0:
             raise ValueError(f"level must lie in (0, 1), got {self.level}")
 
