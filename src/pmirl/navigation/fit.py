@@ -390,7 +390,79 @@ def model_dict(model: ModularModel) -> dict:
     )
 
 
-def fit_study(
+def attach_derived_intervals(
+    result: FitResult, demos: Demonstrations, settings: FitSettings
+) -> None:
+    """Delta-method intervals of the normalised rewards and eta (Wald intervals only).
+
+    With ``settings.intervals == "hessian"``, a model with eta estimated and every reward free
+    gets ``<module>.normalized_reward`` and ``eta`` intervals
+    (:func:`pmirl.fitting.intervals.fit_intervals`) next to those of the fitted parameters.
+    """
+    from pmirl.fitting.intervals import fit_intervals
+
+    model = result.model
+    if settings.intervals != "hessian" or not model.estimate_eta:
+        return
+    if any(m.fixed_reward is not None for m in model.modules):
+        return
+    objective = Objective(model, demos, l1=settings.l1, likelihood=settings.likelihood)
+    derived = fit_intervals(result, demos, settings.level, objective=objective)
+    for name in model.module_names:
+        weight = derived[f"{name}.weight"]
+        result.intervals[f"{name}.normalized_reward"] = (weight["low"], weight["high"])
+    result.intervals["eta"] = (derived["eta"]["low"], derived["eta"]["high"])
+    result.interval_method += "; delta method for the normalised rewards and eta"
+
+
+@dataclasses.dataclass(frozen=True)
+class GroupResult:
+    """The fit of one group of trials (:func:`fit_groups`).
+
+    Attributes:
+        key: ``task`` and, by grouping, ``subject`` and ``trial``.
+        n_trials: trials in the group.
+        result: the fit.
+        report: the group's decision counts (:func:`pmirl.navigation.decisions.decisions`).
+        thesis_log_likelihood: :func:`thesis_log_likelihood` on the group's decisions.
+    """
+
+    key: dict
+    n_trials: int
+    result: FitResult
+    report: dict
+    thesis_log_likelihood: float
+
+    def summary(self) -> dict:
+        """:func:`fit_summary` of the fit on its decisions, JSON-ready."""
+        return {**fit_summary(self.result), "thesis_log_likelihood": self.thesis_log_likelihood}
+
+
+@dataclasses.dataclass(frozen=True)
+class GroupFits:
+    """Every group's fit and the settings they were made with (:func:`fit_groups`)."""
+
+    by: str
+    groups: tuple[GroupResult, ...]
+    config: NavigationConfig
+    model: ModularModel
+    settings: FitSettings
+    wall_time: float
+
+
+def _fit_group(unit: tuple, seed: int) -> tuple:
+    """One group's fit: a work unit of :func:`fit_groups` (its seed is the settings'
+    ``random_state``, the same for every group, not ``seed``)."""
+    group, config, model, settings, derived = unit
+    data, report = decisions(group, config)
+    result = fit_decisions(data, model, settings)
+    if derived:
+        attach_derived_intervals(result, data.demos, settings)
+    thesis = thesis_log_likelihood(result.model, result.params, data)
+    return result, to_jsonable(report["total"]), thesis
+
+
+def fit_groups(
     trials: Sequence[Trial],
     by: str = "pooled",
     task: int | Iterable[int] | None = None,
@@ -398,17 +470,58 @@ def fit_study(
     model: ModularModel | None = None,
     settings: FitSettings | None = None,
     progress: bool = False,
-) -> dict:
-    """Fit the navigation model per task: pooled over subjects, per subject or per trial.
+    *,
+    derived: bool = False,
+    advance: Callable[..., None] | None = None,
+) -> GroupFits:
+    """Fit the navigation model to each group of trials: per task, pooled over subjects, per
+    subject or per trial. Each group is a work unit (:func:`pmirl.parallel.map_units`): in this
+    process, or on the cluster of an enclosing :func:`pmirl.parallel.cluster` block, with the
+    same results.
 
     Args:
-        trials: walking trials (e.g. from :func:`pmirl.data.io.read_trials`).
-        by: ``"pooled"`` (the thesis), ``"subject"`` or ``"trial"``.
+        trials: walking trials (:func:`pmirl.data.io.read_trials`,
+            :func:`pmirl.data.frames.trials_from_frames`).
+        by: ``"pooled"``, ``"subject"`` or ``"trial"`` (:func:`group_trials`).
         task: one task, several, or None for every task in ``trials``.
         config: how trajectories become decisions (default :class:`NavigationConfig`).
         model: the model; default :func:`navigation_model` (eta estimated, no radius).
         settings: how each group is fitted (:class:`FitSettings`; the same seed for every fit).
+            ``intervals="hessian"`` gives Wald intervals of the fitted parameters,
+            ``"profile"`` profile-likelihood intervals (slower).
         progress: show a progress bar (stderr).
+        derived: with Wald intervals, also those of the normalised rewards and eta
+            (:func:`attach_derived_intervals`).
+        advance: an outer progress callback, called once per group (instead of a bar).
+
+    Raises:
+        ValueError: an unknown grouping, no trials, or a task without trials.
+    """
+    from pmirl.parallel import map_units
+    from pmirl.report import progress as progress_bar
+
+    config = config or NavigationConfig()
+    model = model or navigation_model()
+    settings = settings or FitSettings()
+    groups = group_trials(trials, by, task)
+    units = {i: (group, config, model, settings, derived) for i, (_, group) in enumerate(groups)}
+    start = time.perf_counter()
+    with progress_bar(len(groups), f"fitting ({by})", enabled=progress and not advance) as bar:
+        done = map_units(_fit_group, units, advance=advance or bar)
+    results = tuple(GroupResult(key, len(group), *done[i]) for i, (key, group) in enumerate(groups))
+    return GroupFits(by, results, config, model, settings, time.perf_counter() - start)
+
+
+def fit_study(trials: Sequence[Trial], by: str = "pooled", **options: Any) -> dict:
+    """Fit the navigation model per task: pooled over subjects (the thesis), per subject or per
+    trial, as a JSON-ready dict (:func:`fit_groups`; :func:`pmirl.navigation.study.fit_subjects`
+    gives the same fits as an object).
+
+    Args:
+        trials: walking trials (e.g. from :func:`pmirl.data.io.read_trials`).
+        by: ``"pooled"`` (the thesis), ``"subject"`` or ``"trial"``.
+        options: those of :func:`fit_groups` (``task``, ``config``, ``model``, ``settings``,
+            ``progress``).
 
     Returns:
         A JSON-ready dict: ``settings``, ``fits`` (one per group: the key, ``n_trials``,
@@ -416,37 +529,26 @@ def fit_study(
         ``log_likelihood`` (honest), ``thesis_log_likelihood``, optimizer details), the
         ``decisions_report`` counts per group, ``wall_time_s`` and ``table`` (plain text).
     """
-    from pmirl.report import progress as progress_bar
-
-    config = config or NavigationConfig()
-    model = model or navigation_model()
-    settings = settings or FitSettings()
-    groups = group_trials(trials, by, task)
-    start = time.perf_counter()
-    fits = []
-    with progress_bar(len(groups), f"fitting ({by})", enabled=progress) as advance:
-        for key, group in groups:
-            data, report = decisions(group, config)
-            result = fit_decisions(data, model, settings)
-            fits.append(
-                {
-                    **key,
-                    "n_trials": len(group),
-                    **fit_summary(result, data),
-                    "excluded": report["total"]["excluded"],
-                    "flagged": report["total"]["flagged"],
-                }
-            )
-            advance()
+    study = fit_groups(trials, by, **options)
+    fits = [
+        {
+            **g.key,
+            "n_trials": g.n_trials,
+            **g.summary(),
+            "excluded": g.report["excluded"],
+            "flagged": g.report["flagged"],
+        }
+        for g in study.groups
+    ]
     out = {
         "settings": {
             "by": by,
-            **settings.to_dict(),
-            "model": model_dict(model),
-            "navigation": _config_dict(config),
+            **study.settings.to_dict(),
+            "model": model_dict(study.model),
+            "navigation": _config_dict(study.config),
         },
         "fits": fits,
-        "wall_time_s": time.perf_counter() - start,
+        "wall_time_s": study.wall_time,
     }
     out["table"] = fit_table(out)
     return to_jsonable(out)
@@ -554,18 +656,13 @@ def fit_tasks(
 
     Args:
         trials: the trials.
-        tasks: the tasks to fit.
+        tasks: the tasks to fit (each a work unit of :func:`fit_groups`).
         navigation: the decisions' settings (default :class:`NavigationConfig`).
         settings: how each task is fitted (:class:`FitSettings`; the same seed for every task).
         advance: progress callback, called once per task.
     """
-    navigation = navigation or NavigationConfig()
-    model = navigation_model()
-    out = {}
-    for task in tasks:
-        data, _ = decisions([t for t in trials if t.task == task], navigation)
-        result = fit_decisions(data, model, settings)
-        out[int(task)] = TaskFit(int(task), model, result.params, fit_summary(result, data))
-        if advance:
-            advance()
-    return out
+    study = fit_groups(trials, "pooled", tasks, navigation, settings=settings, advance=advance)
+    return {
+        int(g.key["task"]): TaskFit(int(g.key["task"]), study.model, g.result.params, g.summary())
+        for g in study.groups
+    }

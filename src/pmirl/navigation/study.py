@@ -18,9 +18,9 @@ predicts exactly like the original::
 from __future__ import annotations
 
 import dataclasses
-import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -28,7 +28,6 @@ import pandas as pd
 from pmirl.data.trial import Trial
 from pmirl.features import Demonstrations, Features
 from pmirl.fitting import FitResult
-from pmirl.fitting.intervals import fit_intervals
 from pmirl.fitting.result import (
     SavedAsJson,
     check_saved,
@@ -42,12 +41,9 @@ from pmirl.navigation.decisions import NavigationConfig, NavigationDecisions, de
 from pmirl.navigation.fit import (
     GROUPINGS,
     FitSettings,
-    fit_decisions,
+    fit_groups,
     group_trials,
-    navigation_model,
 )
-from pmirl.objective import Objective
-from pmirl.report import progress as progress_bar
 from pmirl.report import to_jsonable
 
 STUDY_FORMAT = "pmirl.StudyFit"
@@ -99,36 +95,7 @@ def config_from_dict(data: dict) -> NavigationConfig:
     return NavigationConfig(**values)
 
 
-def _attach_derived(result: FitResult, demos: Demonstrations, settings: FitSettings) -> None:
-    """Delta-method intervals of the normalised rewards and eta (Wald intervals only).
-
-    With ``settings.intervals == "hessian"``, a model with eta estimated and every reward free
-    gets ``<module>.normalized_reward`` and ``eta`` intervals
-    (:func:`pmirl.fitting.intervals.fit_intervals`) next to those of the fitted parameters.
-    """
-    model = result.model
-    if settings.intervals != "hessian" or not model.estimate_eta:
-        return
-    if any(m.fixed_reward is not None for m in model.modules):
-        return
-    objective = Objective(model, demos, l1=settings.l1, likelihood=settings.likelihood)
-    derived = fit_intervals(result, demos, settings.level, objective=objective)
-    for name in model.module_names:
-        weight = derived[f"{name}.weight"]
-        result.intervals[f"{name}.normalized_reward"] = (weight["low"], weight["high"])
-    result.intervals["eta"] = (derived["eta"]["low"], derived["eta"]["high"])
-    result.interval_method += "; delta method for the normalised rewards and eta"
-
-
-def fit_subjects(
-    trials: Sequence[Trial],
-    by: str = "subject",
-    task: int | Iterable[int] | None = None,
-    config: NavigationConfig | None = None,
-    model: ModularModel | None = None,
-    settings: FitSettings | None = None,
-    progress: bool = False,
-) -> StudyFit:
+def fit_subjects(trials: Sequence[Trial], by: str = "subject", **options: Any) -> StudyFit:
     """Fit the navigation model to each subject's trials of each task (or pooled, or per trial).
 
     Args:
@@ -136,38 +103,25 @@ def fit_subjects(
             :func:`pmirl.data.frames.trials_from_frames`).
         by: ``"subject"`` (default), ``"pooled"`` (all subjects together, the thesis's Figure
             4.4) or ``"trial"``.
-        task: one task, several, or None for every task in ``trials``.
-        config: how trajectories become decisions (default :class:`NavigationConfig`).
-        model: the model (default :func:`pmirl.navigation.fit.navigation_model`).
-        settings: optimizer, L1 weight, seed, likelihood and intervals (default
-            :class:`FitSettings`). ``intervals="hessian"`` gives Wald intervals of the fitted
-            parameters and, by the delta method, of the normalised rewards and eta;
-            ``"profile"`` profile-likelihood intervals of the fitted parameters (slower).
-        progress: show a progress bar (stderr).
+        options: those of :func:`pmirl.navigation.fit.fit_groups`: ``task`` (one, several,
+            None for all), ``config`` (how trajectories become decisions), ``model``,
+            ``settings`` (optimizer, L1 weight, seed, likelihood and intervals:
+            :class:`FitSettings`; ``intervals="hessian"`` also gives the normalised rewards'
+            and eta's intervals by the delta method), ``progress``. Each group is a work unit:
+            in an enclosing :func:`pmirl.parallel.cluster` block, they run on its cluster.
 
     Raises:
         ValueError: an unknown grouping, no trials, or a task without trials.
     """
-    config = config or NavigationConfig()
-    model = model or navigation_model()
-    settings = settings or FitSettings()
-    groups = group_trials(trials, by, task)
-    fits = []
-    start = time.perf_counter()
-    with progress_bar(len(groups), f"fitting ({by})", enabled=progress) as advance:
-        for key, group in groups:
-            data, report = decisions(group, config)
-            result = fit_decisions(data, model, settings)
-            _attach_derived(result, data.demos, settings)
-            fits.append(GroupFit(key, result, len(group), to_jsonable(report["total"])))
-            advance()
+    study = fit_groups(trials, by, derived=True, **options)
+    fits = tuple(GroupFit(g.key, g.result, g.n_trials, g.report) for g in study.groups)
     return StudyFit(
         by=by,
-        fits=tuple(fits),
-        config=config,
-        model=model,
-        settings=settings,
-        wall_time=time.perf_counter() - start,
+        fits=fits,
+        config=study.config,
+        model=study.model,
+        settings=study.settings,
+        wall_time=study.wall_time,
     )
 
 
