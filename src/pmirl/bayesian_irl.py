@@ -99,7 +99,7 @@ def boltzmann_log_likelihood(
     return log_likelihood(np.asarray(q, dtype=np.float64)[states], actions, alpha)
 
 
-def _check_samples(states: np.ndarray, actions: np.ndarray, n_states: int, n_actions: int):
+def check_samples(states: np.ndarray, actions: np.ndarray, n_states: int, n_actions: int):
     states = np.asarray(states)
     actions = np.asarray(actions)
     if states.ndim != 1 or states.shape != actions.shape:
@@ -348,7 +348,7 @@ def policy_walk(
     n_steps, burn_in, r_max = settings.n_steps, settings.burn_in, settings.r_max
     _check_walk(n_steps, burn_in, settings.thinning, settings.alpha, settings.prior_scale)
     levels = reward_grid(r_max, settings.delta)
-    states, actions = _check_samples(states, actions, mdp.n_states, mdp.n_actions)
+    states, actions = check_samples(states, actions, mdp.n_states, mdp.n_actions)
     log_posterior = _log_posterior(mdp, states, actions, settings.alpha, settings.prior_scale)
     q_scale = max(1.0, r_max / (1.0 - mdp.gamma))
     solver = _WarmSolver(mdp, atol=1e-9 * q_scale)
@@ -373,7 +373,7 @@ def policy_walk(
     )
 
 
-def _as_mdp(mdp: TabularMDP | tuple[np.ndarray, float]) -> TabularMDP:
+def as_mdp(mdp: TabularMDP | tuple[np.ndarray, float]) -> TabularMDP:
     if isinstance(mdp, TabularMDP):
         return mdp
     try:
@@ -421,7 +421,7 @@ class BayesianIRL(PolicyWalkSettings):
         Returns:
             ``self``.
         """
-        mdp = _as_mdp(mdp)
+        mdp = as_mdp(mdp)
         result = policy_walk(mdp, states, actions, self, seed=self.random_state)
         self.result_ = result
         self.samples_ = result.samples

@@ -9,7 +9,7 @@ learned policy's action is one of the true modular Q's best actions (ties count 
 For every repetition (a fresh seeded random layout) and every sample size this draws ``n`` states
 uniformly *with replacement* (so sizes above the number of states are allowed, and ``n`` samples
 cover about ``S (1 - exp(-n / S))`` distinct states: 63 of 100 for ``n = 100``, 98 for ``400``),
-asks the expert for its action in each, and fits three learners to the same samples:
+asks the expert for its action in each, and fits four learners to the same samples:
 
 - ``modular_fixed``: modular IRL recovering the rewards with the discounts fixed at the truth
   (:class:`pmirl.modules.Module` ``fixed_discount``), as the thesis did ("we make our modular IRL
@@ -20,6 +20,11 @@ asks the expert for its action in each, and fits three learners to the same samp
   reward per state on the tabular gridworld MDP (:func:`pmirl.mdp.gridworld_mdp`, the same
   moves, discount ``birl_gamma``), Laplacian prior, PolicyWalk; its policy is the optimal policy of
   the posterior-mean reward (the paper's estimate).
+- ``mce_irl``: Maximum Causal Entropy IRL (Ziebart 2010, :mod:`pmirl.gridworld.mce_irl`), a
+  reward linear in one-hot state features on the same tabular MDP (discount ``mce_gamma``),
+  fitted by L-BFGS on the causal likelihood of the samples with a Gaussian prior (precision
+  ``mce_l2``); its policy is the argmax of the soft Q. pmirl's own implementation, not the
+  ``imitation`` library's (docs/arbitration.md says why).
 
 Conventions and choices (all in :class:`Config`):
 
@@ -72,6 +77,7 @@ from pmirl.gridworld.learners import (
     expert_samples,
     first_reaching,
     fit_birl,
+    fit_mce,
     fit_modular,
     make_layout,
     truth_model,
@@ -81,11 +87,12 @@ from pmirl.report import markdown_table, spawn_seeds, write_csv, write_json
 from pmirl.stats import mean_interval
 
 #: Learners, in plotting order.
-METHODS = ("modular_fixed", "modular_free", "birl")
+METHODS = ("modular_fixed", "modular_free", "birl", "mce_irl")
 METHOD_LABELS = {
     "modular_fixed": "modular IRL (discounts fixed)",
     "modular_free": "modular IRL (discounts free)",
     "birl": "Bayesian IRL",
+    "mce_irl": "MCE IRL",
 }
 CSV_COLUMNS = (
     "method",
@@ -197,7 +204,12 @@ def plot(config: Config, rows: list[dict], path: Path) -> Path:
     fig = Figure(figsize=(6.4, 4.4))
     FigureCanvasAgg(fig)  # Agg without touching pyplot's global backend
     ax = fig.subplots()
-    styles = {"modular_fixed": ("C0", "o"), "modular_free": ("C2", "s"), "birl": ("C3", "^")}
+    styles = {
+        "modular_fixed": ("C0", "o"),
+        "modular_free": ("C2", "s"),
+        "birl": ("C3", "^"),
+        "mce_irl": ("C1", "D"),
+    }
     for method in config.methods:
         mine = sorted((r for r in rows if r["method"] == method), key=lambda r: r["n_samples"])
         if not mine:
@@ -260,7 +272,7 @@ def _markdown(config: Config, rows: list[dict], reach: dict, wall: float) -> str
         f"{METHOD_LABELS[m]}: {'never' if n is None else n}" for m, n in reach.items()
     )
     return (
-        f"# Figure 4.2: modular IRL vs Bayesian IRL, policy agreement\n\n{table}\n\n"
+        f"# Figure 4.2: modular IRL vs Bayesian and MCE IRL, policy agreement\n\n{table}\n\n"
         f"First sample size with mean agreement >= {config.threshold:.2f}: {reached}.\n\n"
         f"Total wall time {wall:.1f} s.\n"
     )
@@ -308,6 +320,8 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
                     fit_seed = derived_seed(rep_seed, 2, n)
                     if method == "birl":
                         res = fit_birl(config, mdp, demos, fit_seed)
+                    elif method == "mce_irl":
+                        res = fit_mce(config, demos)
                     else:
                         res = fit_modular(config, layout, demos, method == "modular_free", fit_seed)
                     q = res.pop("q")

@@ -1,11 +1,12 @@
 """The learners of Figure 4.2 on the modular gridworld (thesis section 4.1).
 
 A :class:`GridLearning` holds the world (grid, objects, true rewards and discounts), the
-expert (greedy or softmax, eq. 2.3) and the two learners' settings: modular IRL (eq. 2.5,
-L-BFGS; discounts fixed at the truth or free) and Bayesian IRL (PolicyWalk,
-:mod:`pmirl.bayesian_irl`). The functions draw a layout, the expert's state-action samples
-and fit each learner, returning its Q on every state (to compare by
-:func:`pmirl.metrics.policy_agreement`) with its timings.
+expert (greedy or softmax, eq. 2.3) and the learners' settings: modular IRL (eq. 2.5,
+L-BFGS; discounts fixed at the truth or free), Bayesian IRL (PolicyWalk,
+:mod:`pmirl.bayesian_irl`) and Maximum Causal Entropy IRL (:mod:`pmirl.gridworld.mce_irl`).
+The functions draw a layout, the expert's state-action samples and fit each learner,
+returning its Q on every state (to compare by :func:`pmirl.metrics.policy_agreement`) with its
+timings.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pmirl.bayesian_irl import BayesianIRL
 from pmirl.features import Demonstrations
 from pmirl.fitting import fit
 from pmirl.gridworld.layout import EXPERT_POLICIES, GridLayout, grid_features, random_layout
+from pmirl.gridworld.mce_irl import MaxCausalEntropyIRL
 from pmirl.mdp import TabularMDP, gridworld_mdp
 from pmirl.metrics import best_action_sets, greedy_actions
 from pmirl.model import ModularModel
@@ -52,6 +54,8 @@ class GridLearning:
         birl_r_max: rewards lie in ``[-r_max, r_max]``.
         birl_alpha: the expert confidence Bayesian IRL assumes.
         birl_prior_scale: Laplace prior scale (None: flat).
+        mce_gamma: discount of MCE IRL's MDP (the same dynamics as Bayesian IRL's).
+        mce_l2: precision of MCE IRL's Gaussian prior on the state rewards.
     """
 
     size: int = 10
@@ -72,6 +76,8 @@ class GridLearning:
     birl_r_max: float = 1.0
     birl_alpha: float = 20.0
     birl_prior_scale: float | None = 1.0
+    mce_gamma: float = 0.9
+    mce_l2: float = 0.1
 
     def __post_init__(self) -> None:
         self.rewards = tuple(float(r) for r in self.rewards)
@@ -107,6 +113,11 @@ class GridLearning:
             raise ValueError(f"{self._name}: the L-BFGS start counts must be >= 1")
         if not 0.0 <= self.birl_gamma < 1.0:
             raise ValueError(f"{self._name}: birl_gamma must lie in [0, 1), got {self.birl_gamma}")
+        if not 0.0 <= self.mce_gamma < 1.0 or not self.mce_l2 > 0:
+            raise ValueError(
+                f"{self._name}: need 0 <= mce_gamma < 1 and mce_l2 > 0, got {self.mce_gamma}, "
+                f"{self.mce_l2}"
+            )
         if not 0 <= self.birl_burn_in < self.birl_steps:
             raise ValueError(
                 f"{self._name}: need 0 <= birl_burn_in < birl_steps, got {self.birl_burn_in}, "
@@ -242,6 +253,28 @@ def fit_birl(world: GridLearning, mdp: TabularMDP, demos: Demonstrations, seed: 
         "acceptance_rate": float(birl.acceptance_rate_),
         "n_policy_solves": int(birl.result_.n_policy_solves),
         "chain_time_s": float(birl.result_.wall_time),
+        "compile_time_s": 0.0,
+        "fit_time_s": wall,
+        "wall_time_s": wall,
+    }
+
+
+def fit_mce(world: GridLearning, demos: Demonstrations) -> dict:
+    """Tabular MCE IRL (:mod:`pmirl.gridworld.mce_irl`) on the gridworld's dynamics with
+    discount ``mce_gamma``; its soft Q on every state.
+
+    Returns:
+        ``{"q": [S, A], "log_likelihood", "lbfgs_iterations", "wall_time_s", ...}``.
+    """
+    start = time.perf_counter()
+    mdp = gridworld_mdp(world.size, world.moves, gamma=world.mce_gamma)
+    mce = MaxCausalEntropyIRL(l2=world.mce_l2).fit(mdp, demos.groups["state"], demos.actions)
+    wall = time.perf_counter() - start
+    return {
+        "q": mce.q_values_,
+        "log_likelihood": mce.log_likelihood_,
+        "lbfgs_iterations": mce.n_iterations_,
+        "converged": mce.converged_,
         "compile_time_s": 0.0,
         "fit_time_s": wall,
         "wall_time_s": wall,
