@@ -155,3 +155,43 @@ def test_model_with_a_combination_rule_round_trips():
     model = ModularModel(MODULES, estimate_eta=True, rule=Rule("schedule", urgency_bounds=(-2, 2)))
     again = model_from_dict(json.loads(json.dumps(model_to_dict(model))))
     assert again == model and again.parameter_names == model.parameter_names
+
+
+def test_frame_has_a_row_per_rule_parameter_and_round_trips(tmp_path, data):
+    from pmirl.arbitration import Rule
+
+    model = ModularModel(MODULES, estimate_eta=True, eta_max=500.0, rule=Rule("state-weights"))
+    result = fit(model, data, method="lbfgs", n_starts=1, intervals="hessian")
+    frame = result.to_frame()
+    rule_names = model.parameter_names[-6:]
+    assert rule_names[0] == "target.midpoint" and rule_names[-1] == "path.slope"
+    tail = frame.iloc[-6:]
+    assert [f"{m}.{p}" for m, p in zip(tail["module"], tail["parameter"], strict=True)] == list(
+        rule_names
+    )
+    np.testing.assert_array_equal(tail["value"], model.rule_parameters(result.params))
+    np.testing.assert_array_equal(tail["normalized"], tail["value"])
+    assert tail["fitted"].all()
+    rows = frame.set_index(["module", "parameter"])
+    for name in rule_names:  # the Hessian intervals land on the rule rows
+        module, _, parameter = name.rpartition(".")
+        low, high = result.intervals[name]
+        assert rows.loc[(module, parameter), "low"] == low
+        assert rows.loc[(module, parameter), "high"] == high
+    assert len(frame) == 10 + 6  # no interval made a row of its own
+    loaded = FitResult.load(result.save(tmp_path / "rule-fit.json"))
+    assert loaded.to_frame().equals(frame)
+
+
+def test_schedule_rows_are_named_by_the_rule():
+    from pmirl.arbitration import Rule
+
+    model = ModularModel(MODULES, rule=Rule("schedule"))
+    theta = model.pack((1.0, -1.0, 0.4), (0.5, 0.5, 0.5), rule_params=(2.0, -0.5, 0.25))
+    result = FitResult(model, theta, -1.0, -1.0, 1, True, "", 0.0, "lbfgs", 1)
+    rows = result.to_frame().set_index(["module", "parameter"])
+    assert rows.loc[("schedule", "temperature"), "value"] == 2.0
+    assert rows.loc[("obstacle", "urgency"), "value"] == -0.5
+    assert rows.loc[("path", "urgency"), "value"] == 0.25
+    hidden = FitResult(**{**vars(result), "not_identified": ("obstacle",)}).to_frame()
+    assert np.isnan(hidden.set_index(["module", "parameter"]).loc[("obstacle", "urgency"), "value"])

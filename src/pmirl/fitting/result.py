@@ -193,7 +193,9 @@ class FitResult(SavedAsJson):
 
     # ----- tidy table ---------------------------------------------------------------------
     def to_frame(self) -> pd.DataFrame:
-        """One row per module and parameter, plus one row for eta (module ``""``).
+        """One row per module and parameter, one row for eta (module ``""``), then one row per
+        parameter of the model's combination rule (none for the sum; e.g. ``target.midpoint``,
+        ``schedule.temperature``: module and parameter are the name split at its last dot).
 
         Columns (:data:`FRAME_COLUMNS`): ``module``, ``parameter`` (``reward``, ``discount``,
         ``radius``, ``eta``), ``value`` (as fitted: rewards scaled by eta where eta is
@@ -218,9 +220,24 @@ class FitResult(SavedAsJson):
                 rows[name, kind] = _row(name, kind, value, normalized, f"{name}.{kind}" in free)
         eta = float(norm["eta"])
         rows["", "eta"] = _row("", "eta", eta, eta, self.model.estimate_eta)
+        rows.update(self._rule_rows())
         for key, (low, high) in self.intervals.items():
             _attach_interval(rows, key, float(low), float(high))
         return pd.DataFrame(list(rows.values()), columns=list(FRAME_COLUMNS))
+
+    def _rule_rows(self) -> dict:
+        """Rows of the combination rule's parameters (:mod:`pmirl.arbitration`), in
+        ``model.parameter_names`` order: ``"target.midpoint"`` is module ``target``, parameter
+        ``midpoint``; ``"schedule.temperature"`` is module ``schedule``. A not identified
+        module's rule parameters are NaN, like its reward."""
+        names = self.model.parameter_names[-len(self.model.rule_parameters(self.params)) or None :]
+        values = np.asarray(self.model.rule_parameters(self.params), dtype=np.float64)
+        rows = {}
+        for name, value in zip(names if values.size else (), values, strict=True):
+            module, _, kind = name.rpartition(".")
+            value = np.nan if module in self.not_identified else value
+            rows[module, kind] = _row(module, kind, value, value, True)
+        return rows
 
     # ----- JSON ---------------------------------------------------------------------------
     def to_json_dict(self) -> dict:
