@@ -192,3 +192,21 @@ def test_state_weights_agent_avoids_the_obstacle_the_sum_agent_walks_into():
         hits[rule] = trial.meta["obstacles_hit"]
         assert trial.meta["reached_end"]
     assert hits == {"sum": 1, "state-weights": 0}
+
+
+def test_hard_schedule_fit_never_ends_below_its_warm_start():
+    from pmirl.navigation.rules import RuleFits, fit_hard_schedule
+
+    model = rule_model("schedule-hard")
+    theta = true_theta(model)
+    demos = synthetic_demos(model, theta, n=1500, seed=3)
+    objective = Objective(model, demos)
+    start_ll = objective.log_likelihood(theta)
+    weights = np.ones(len(demos.actions))
+    weights[::3] = 0.0  # a cross-validation fold's weights are honoured too
+    for w in (None, weights):
+        result = fit_hard_schedule(demos, model, theta, RuleFits(cmaes_evaluations=60), 0, w)
+        start = Objective(model, demos, weights=w).log_likelihood(theta)
+        assert result.log_likelihood >= start - 1e-9
+        assert result.params.shape == theta.shape
+    assert start_ll < 0

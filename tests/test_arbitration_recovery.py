@@ -9,7 +9,7 @@ import pytest
 
 from pmirl.arbitration import RULES
 from pmirl.experiments import arbitration_recovery as recovery
-from pmirl.navigation.arbitration_study import confusion, true_theta
+from pmirl.navigation.arbitration_study import confusion, parsimonious_winner, true_theta
 from pmirl.navigation.rules import rule_model
 
 
@@ -31,7 +31,12 @@ def test_reduced_recovery_writes_a_confusion_matrix(tmp_path):
     assert saved["n_datasets"] == [1, 1]
     for record in result["datasets"]:
         totals = record["cv_log_likelihood"]
-        assert record["winner"] == max(totals, key=totals.get)
+        assert record["winner_by_cv"] == max(totals, key=totals.get)
+        trials = {r: np.asarray(v) for r, v in record["cv_log_likelihood_per_trial"].items()}
+        assert record["winner"] == parsimonious_winner(trials, record["n_parameters"])
+        for rule, values in trials.items():
+            assert np.isclose(values.sum(), totals[rule]) and values.size == 4
+    assert np.asarray(saved["matrix_by_cv"]).shape == (2, 2) and saved["tie_se"] == 1.0
     names = {r["parameter"] for r in result["recovery"] if r["rule"] == "state-weights"}
     assert {"target.midpoint", "obstacle.slope", "path.reward"} <= names
     assert (tmp_path / "confusion.png").stat().st_size > 0
@@ -48,13 +53,14 @@ def test_true_parameters_fit_each_rule():
 
 def test_confusion_counts_winners_per_generating_rule():
     records = [
-        {"rule": "sum", "winner": "sum"},
-        {"rule": "sum", "winner": "schedule"},
-        {"rule": "schedule", "winner": "schedule"},
+        {"rule": "sum", "winner": "sum", "winner_by_cv": "schedule"},
+        {"rule": "sum", "winner": "schedule", "winner_by_cv": "schedule"},
+        {"rule": "schedule", "winner": "schedule", "winner_by_cv": "schedule"},
     ]
     result = confusion(records, ("sum", "schedule"))
     assert result["matrix"] == [[0.5, 0.5], [0.0, 1.0]]
     assert result["diagonal"] == [0.5, 1.0]
+    assert confusion(records, ("sum", "schedule"), "winner_by_cv")["matrix"] == [[0, 1], [0, 1]]
 
 
 def test_config_errors():
@@ -62,3 +68,18 @@ def test_config_errors():
         recovery.Config(rules=("schedule",))
     with pytest.raises(ValueError, match="folds"):
         recovery.Config(n_trials=2, folds=4)
+
+
+def test_parsimonious_winner_is_the_simplest_rule_within_one_se():
+    rng = np.random.default_rng(0)
+    sizes = {"sum": 6, "schedule": 9, "state-weights": 12}
+    base = rng.normal(-100.0, 5.0, size=32)
+    noise = rng.normal(0.0, 1.0, size=32)
+    noise = (noise - noise.mean()) / noise.std(ddof=1)  # SE of a difference: sqrt(32) = 5.7
+    close = {"sum": base, "schedule": base + 0.1 + noise, "state-weights": base - 3.0 + noise}
+    assert parsimonious_winner(close, sizes) == "sum"  # schedule ahead by ~3, within 1 SE
+    assert parsimonious_winner(close, sizes, tie_se=0.0) == "schedule"  # the best by CV
+    clear = {**close, "state-weights": base + 2.0 + noise}  # ahead by ~64 >> 1 SE
+    assert parsimonious_winner(clear, sizes) == "state-weights"
+    with pytest.raises(ValueError, match="tie_se"):
+        parsimonious_winner(close, sizes, tie_se=-1.0)

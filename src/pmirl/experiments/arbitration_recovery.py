@@ -8,14 +8,18 @@ matters). Each data set holds
 (:func:`pmirl.navigation.scenes.generate_scene`: 12 targets, 12 obstacles, a curved path; 32
 trials, as many as the real study has per task), walked by the rule's agent sampling its softmax
 policy (:func:`pmirl.navigation.simulate.walk`). Every rule is fitted to every data set and the
-winner is the rule of the highest cross-validated log likelihood over trials
-(:func:`pmirl.navigation.rules.cross_validate`). The confusion matrix holds, for each
+winner is the simplest rule (fewest parameters) among those whose cross-validated log likelihood
+over trials (:func:`pmirl.navigation.rules.cross_validate`) is within ``tie_se`` paired standard
+errors of the best one (the one-standard-error rule,
+:func:`pmirl.navigation.arbitration_study.parsimonious_winner`; the rules are nested, so on data
+of the simpler rule the richer one ties with it up to noise). The confusion matrix holds, for each
 generating rule (row), the fraction of its data sets won by each rule (column).
 
 Parameter recovery: the generating rule's own in-sample fit against the truth, per parameter.
 
 Outputs (``out/``): ``confusion.json`` (``rules``, ``matrix`` of fractions with rows =
-generating rule, ``counts``, ``n_datasets``), ``confusion.png``, ``recovery.csv`` (one row per
+generating rule, ``counts``, ``n_datasets``, and ``matrix_by_cv``: the winner by the best CV
+log likelihood alone), ``confusion.png``, ``recovery.csv`` (one row per
 data set and parameter: true, fitted), ``arbitration-recovery.md`` and
 ``arbitration-recovery.json`` (settings, every data set's CV log likelihoods and winner).
 """
@@ -68,6 +72,8 @@ class Config:
         n_starts: L-BFGS starts; cmaes_evaluations: the hard schedule's CMA-ES budget.
         truth: generating parameters, ``"fitted"`` (each rule's fit on the real data) or
             ``"thesis"`` (:func:`pmirl.navigation.arbitration_study.true_theta`).
+        tie_se: the winner is the simplest rule within this many paired SE of the best CV
+            log likelihood (:func:`pmirl.navigation.arbitration_study.parsimonious_winner`).
         navigation: the features' and walkers' settings.
         seed: master seed (scenes, walks, folds, fits).
         dpi: resolution of the PNG.
@@ -82,6 +88,7 @@ class Config:
     n_starts: int = 2
     cmaes_evaluations: int = 4000
     truth: str = "fitted"
+    tie_se: float = 1.0
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     seed: int = 0
     dpi: int = 120
@@ -101,7 +108,13 @@ class Config:
         """How the data sets are made and fitted (:class:`RuleRecovery`)."""
         fits = RuleFits(self.rules, self.folds, self.n_starts, self.cmaes_evaluations)
         return RuleRecovery(
-            fits, self.navigation, self.n_trials, self.n_subjects, self.max_steps, self.truth
+            fits,
+            self.navigation,
+            self.n_trials,
+            self.n_subjects,
+            self.max_steps,
+            self.truth,
+            self.tie_se,
         )
 
 
@@ -128,7 +141,8 @@ def plot_confusion(result: dict, path: Path, dpi: int) -> Path:
             )
     ax.set_xticks(range(len(rules)), rules, rotation=30, ha="right")
     ax.set_yticks(range(len(rules)), rules)
-    ax.set_xlabel("winner (highest CV log likelihood)")
+    tie = result.get("tie_se", 0.0)
+    ax.set_xlabel(f"winner (simplest rule within {tie:g} paired SE of the best CV log lik.)")
     ax.set_ylabel("generating rule")
     ax.set_title(f"model recovery ({result['n_datasets'][0]} data sets per rule)", fontsize=9)
     fig.tight_layout()
@@ -176,6 +190,8 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
             rows += recovery
             advance()
     result = confusion(records, config.rules)
+    result["matrix_by_cv"] = confusion(records, config.rules, "winner_by_cv")["matrix"]
+    result["tie_se"] = config.tie_se
     summary_rows = recovery_summary(rows)
     files = {
         "confusion": write_json(out / "confusion.json", result),

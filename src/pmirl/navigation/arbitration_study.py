@@ -77,6 +77,8 @@ class RuleRecovery:
         n_trials: walks per data set; n_subjects: subject labels they are dealt to.
         max_steps: steps before a walk gives up.
         truth: the generating parameters, ``"fitted"`` or ``"thesis"`` (:func:`true_theta`).
+        tie_se: the winner is the simplest rule within this many paired standard errors of
+            the best cross-validated one (:func:`parsimonious_winner`; 0: the best).
     """
 
     fits: RuleFits = field(default_factory=RuleFits)
@@ -85,6 +87,7 @@ class RuleRecovery:
     n_subjects: int = 4
     max_steps: int = 400
     truth: str = "fitted"
+    tie_se: float = 1.0
 
 
 # ----- real data -------------------------------------------------------------------------------
@@ -374,6 +377,9 @@ def one_dataset(
     fold_seed, fit_seed = spawn_seeds(seed + 1, 2)
     cv = cross_validate(data, settings.fits, fold_seed)
     totals = {r: float(v["log_likelihood"].sum()) for r, v in cv.items()}
+    keys = trial_keys(data)
+    trials = {r: per_trial(v["log_likelihood"], keys) for r, v in cv.items()}
+    sizes = {r: rule_model(r).n_parameters for r in cv}
     own = dataclasses.replace(settings.fits, rules=_chain(rule, settings.fits.rules))
     fitted = fit_rules(data, own, fit_seed)[rule]
     fitted_values = dict(zip(fitted.model.parameter_names, fitted.params, strict=True))
@@ -392,16 +398,48 @@ def one_dataset(
         "dataset": index,
         "n_decisions": len(data),
         "cv_log_likelihood": totals,
-        "winner": max(totals, key=totals.get),
+        "cv_log_likelihood_per_trial": {r: v.tolist() for r, v in trials.items()},
+        "n_parameters": sizes,
+        "winner_by_cv": max(totals, key=totals.get),
+        "winner": parsimonious_winner(trials, sizes, settings.tie_se),
     }
     return record, recovery
 
 
-def confusion(records: list[dict], rules: tuple[str, ...]) -> dict:
-    """``rules``, ``counts`` and ``matrix`` (fractions; rows = generating rule)."""
+def parsimonious_winner(
+    per_trial_ll: dict[str, np.ndarray], n_parameters: dict[str, int], tie_se: float = 1.0
+) -> str:
+    """The rule chosen by the one-standard-error rule (Hastie, Tibshirani & Friedman, *The
+    Elements of Statistical Learning*, 7.10): among the rules whose cross-validated log
+    likelihood is within ``tie_se`` paired standard errors (over trials,
+    :func:`pmirl.population.compare.paired_difference`) of the best one's, the one with the
+    fewest parameters (then the higher likelihood). ``tie_se = 0``: the best by CV alone.
+
+    Why: the rules are nested or nearly so (the soft schedule at temperature 0 is the sum with
+    its rewards divided by the number of modules, state weights with slope 0 are the sum with
+    halved rewards, the soft schedule at a high temperature is the hard one), so on data of
+    the simpler rule the richer one matches it up to noise, and the best CV score alone picks
+    either (in the first recovery run the sum's data went half to the soft schedule, by 1.1 and
+    8.2 log-likelihood units).
+    """
+    if tie_se < 0:
+        raise ValueError(f"tie_se must be >= 0, got {tie_se}")
+    best = max(per_trial_ll, key=lambda r: float(np.sum(per_trial_ll[r])))
+    close = []
+    for rule, values in per_trial_ll.items():
+        diff = paired_difference(values, per_trial_ll[best])
+        se = diff["se"] if np.isfinite(diff["se"]) else 0.0
+        if diff["difference"] >= -tie_se * se:
+            close.append(rule)
+    return min(close, key=lambda r: (n_parameters[r], -float(np.sum(per_trial_ll[r]))))
+
+
+def confusion(records: list[dict], rules: tuple[str, ...], winner: str = "winner") -> dict:
+    """``rules``, ``counts`` and ``matrix`` (fractions; rows = generating rule) of the records'
+    ``winner`` (the parsimonious winner; ``"winner_by_cv"``: the best by CV alone)."""
     counts = np.zeros((len(rules), len(rules)), dtype=np.int64)
     for r in records:
-        counts[rules.index(r["rule"]), rules.index(r["winner"])] += 1
+        counts[rules.index(r["rule"]), rules.index(r[winner])] += 1
     totals = counts.sum(axis=1, keepdims=True)
     matrix = counts / np.where(totals > 0, totals, 1)
     return {

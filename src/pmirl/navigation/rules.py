@@ -9,7 +9,8 @@ Warm starts make the comparison fair to the nested rules: the state-dependent we
 the sum's optimum with the rewards doubled and every slope 0 (every gate 1/2: exactly the sum),
 so their in-sample fit is never below the sum's; the soft schedule starts from the sum with the
 rewards times the number of modules at temperature 0 (equal weights); the hard schedule, piecewise
-constant in its urgencies (no gradient), is fitted by CMA-ES from the soft schedule's optimum.
+constant in its urgencies (no gradient), is fitted by a local CMA-ES search from the soft
+schedule's optimum that never ends below that start (:func:`fit_hard_schedule`).
 The other rules use multi-start L-BFGS-B with the exact JAX gradient.
 """
 
@@ -26,6 +27,7 @@ from pmirl.model import ModularModel
 from pmirl.navigation.decisions import NavigationDecisions
 from pmirl.navigation.evaluate import decision_scores, trial_folds, trial_keys
 from pmirl.navigation.fit import FitSettings, fit_decisions, navigation_model, policy_eta
+from pmirl.objective import Objective
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,14 +99,54 @@ def fit_rule(
         model = hold_modules(model, missing)
     x0 = warm_start(model, fits)
     if model.rule.name == "schedule-hard":
-        options = {"max_evaluations": settings.cmaes_evaluations, "x0": x0}
-        if x0 is not None:
-            options["sigma0"] = 0.1
-        how = FitSettings(method="cmaes", random_state=seed, options=options)
-    else:
-        options = {"n_starts": settings.n_starts, "x0": x0}
-        how = FitSettings(method="lbfgs", random_state=seed, options=options)
+        return fit_hard_schedule(data, model, x0, settings, seed, weights)
+    options = {"n_starts": settings.n_starts, "x0": x0}
+    how = FitSettings(method="lbfgs", random_state=seed, options=options)
     return fit_decisions(data, model, how, weights=weights)
+
+
+HARD_SIGMA0 = 0.02
+"""CMA-ES's first step (unit cube) around the hard schedule's warm start: a local search."""
+
+
+def fit_hard_schedule(
+    data: NavigationDecisions,
+    model: ModularModel,
+    x0: np.ndarray | None,
+    settings: RuleFits,
+    seed: int,
+    weights: np.ndarray | None = None,
+) -> FitResult:
+    """The hard schedule by CMA-ES, never ending below its warm start.
+
+    Its likelihood is piecewise constant in the urgencies, so CMA-ES searches; but CMA-ES only
+    evaluates samples *around* its mean, and with a wide first step (0.1 of every bound) all of
+    them fell far below the warm start (on 2800 synthetic hard-schedule decisions: -4317 against
+    -3644 at the start and -3634 at the truth). The search is local (:data:`HARD_SIGMA0`) from
+    the soft schedule's optimum (which tends to the hard rule on hard-schedule data: its
+    temperature goes to the upper bound), and the start is kept when nothing beats it.
+    """
+    if x0 is None:
+        how = FitSettings(
+            method="cmaes",
+            random_state=seed,
+            options={"max_evaluations": settings.cmaes_evaluations},
+        )
+        return fit_decisions(data, model, how, weights=weights)
+    options = {"max_evaluations": settings.cmaes_evaluations, "x0": x0, "sigma0": HARD_SIGMA0}
+    how = FitSettings(method="cmaes", random_state=seed, options=options)
+    searched = fit_decisions(data, model, how, weights=weights)
+    objective = Objective(model, getattr(data, "demos", data), weights=weights)
+    ll, penalized = (float(v[0]) for v in objective.batch(np.asarray(x0)[None]))
+    if penalized <= searched.objective:
+        return searched
+    return dataclasses.replace(
+        searched,
+        params=np.asarray(x0, dtype=np.float64),
+        log_likelihood=ll,
+        objective=penalized,
+        message=f"{searched.message}; kept the warm start (CMA-ES found nothing better)",
+    )
 
 
 def fit_rules(
