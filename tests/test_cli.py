@@ -162,3 +162,55 @@ def test_experiment_on_a_missing_folder_is_a_clear_error(tmp_path):
         )
         assert result.exit_code == 2, (args, result.output)
         assert "error" in result.output and "nowhere" in result.output
+
+
+def _leaves(group=None, path=()):
+    import typer
+
+    group = group or typer.main.get_command(app)
+    for name, command in sorted(group.commands.items()):
+        if hasattr(command, "commands"):
+            yield from _leaves(command, (*path, name))
+        else:
+            yield (*path, name), command
+
+
+def _fits_many() -> list[tuple[str, ...]]:
+    """Every command that fits more than one model: fit, evaluate, demo, infer and each
+    registry experiment marked ``many_fits``."""
+    from pmirl.experiments.registry import experiments
+
+    return [("fit",), ("evaluate",), ("demo",), ("infer",)] + [
+        ("reproduce", e.name) for e in experiments() if e.many_fits
+    ]
+
+
+@pytest.mark.parametrize("path", _fits_many(), ids=" ".join)
+def test_every_command_that_fits_more_than_one_model_takes_a_dask_cluster(path):
+    options = {o for p in dict(_leaves())[path].params for o in p.opts}
+    assert {"--scheduler", "--workers"} <= options
+
+
+def test_fit_on_a_dask_scheduler_equals_in_process(study, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    args = ["fit", str(study / "vr-walking"), "--by", "trial", "--method", "lbfgs", "--quiet"]
+    here = runner.invoke(app, [*args, "--out", str(tmp_path / "here.json")])
+    assert here.exit_code == 0, here.output
+    with distributed.LocalCluster(
+        processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
+    ) as cluster:
+        there = runner.invoke(
+            app,
+            [
+                *args,
+                "--out",
+                str(tmp_path / "there.json"),
+                "--scheduler",
+                cluster.scheduler_address,
+            ],
+        )
+    assert there.exit_code == 0, there.output
+    fits = [json.loads((tmp_path / f"{n}.json").read_text())["fits"] for n in ("here", "there")]
+    assert len(fits[0]) == 2
+    untimed = [[{k: v for k, v in f.items() if "time" not in k} for f in run] for run in fits]
+    assert untimed[0] == untimed[1]

@@ -119,3 +119,56 @@ def untimed(tree):
     if isinstance(tree, list):
         return [untimed(v) for v in tree]
     return tree
+
+
+def test_map_units_runs_in_this_process_by_default_and_in_a_one_worker_block():
+    from pmirl import parallel
+
+    calls = []  # a closure: it could not be sent to a Dask worker
+
+    def unit(value, seed):
+        calls.append(value)
+        return value * 2
+
+    assert map_units(unit, {"a": 1, "b": 2}) == {"a": 2, "b": 4}
+    with parallel.cluster(workers=1) as client:
+        assert client is None and parallel.active_client() is None
+        assert map_units(unit, {"c": 3}) == {"c": 6}
+    assert calls == [1, 2, 3]
+
+
+def test_study_loops_in_a_cluster_block_equal_serial():
+    """fit_subjects, fit_study and the pooled task fits on a real 2-worker cluster (through
+    ``parallel.cluster``) give the same fits as in this process."""
+    from pmirl import parallel
+    from pmirl.navigation.fit import FitSettings, fit_study, fit_tasks
+    from pmirl.navigation.simulate import simulate_study
+    from pmirl.navigation.study import fit_subjects
+
+    trials, _ = simulate_study(tasks=(2, 3), n_subjects=2, n_trials=2, seed=3, max_steps=40)
+    settings = FitSettings("lbfgs", random_state=4, options={"n_starts": 1})
+
+    def run_all():
+        return (
+            fit_subjects(trials, settings=settings).frame,
+            fit_study(trials, by="subject", settings=settings)["fits"],
+            {t: f.theta for t, f in fit_tasks(trials, [2, 3], settings=settings).items()},
+        )
+
+    here = run_all()
+    with (
+        distributed.LocalCluster(
+            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
+        ) as local,
+        parallel.cluster(scheduler=local.scheduler_address) as client,
+    ):
+        assert parallel.active_client() is client
+        with distributed.get_task_stream(client) as stream:
+            there = run_all()
+    assert parallel.active_client() is None
+    assert len(stream.data) == 4 + 4 + 2  # every group and task was a unit on the cluster
+    assert there[0].equals(here[0])
+    assert untimed(there[1]) == untimed(here[1])
+    assert list(there[2]) == [2, 3]
+    for task in (2, 3):
+        np.testing.assert_array_equal(there[2][task], here[2][task])

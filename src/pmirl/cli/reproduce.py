@@ -2,7 +2,9 @@
 
 The commands are generated from :data:`pmirl.experiments.registry.EXPERIMENTS`: each gets
 ``--out`` (checked before any work, ``--force`` to overwrite), ``--data`` when the experiment
-reads data, ``--seed`` when its config is seeded, ``--quiet`` and the experiment's own options.
+reads data, ``--seed`` when its config is seeded, ``--quiet``, ``--scheduler`` / ``--workers``
+when it fits more than one model (its work units then run on that Dask cluster) and the
+experiment's own options.
 There is no logic here that the registry lacks.
 """
 
@@ -15,7 +17,17 @@ from typing import Annotated, Any
 
 import typer
 
-from pmirl.cli._common import Data, Force, Out, Quiet, Seed, check_output, console
+from pmirl.cli._common import (
+    DASK,
+    Cluster,
+    Data,
+    Force,
+    Out,
+    Quiet,
+    Seed,
+    check_output,
+    console,
+)
 from pmirl.experiments.registry import Experiment, ExperimentResult, Option, experiments
 
 reproduce = typer.Typer(help="Reproduce a table or figure of the thesis.", no_args_is_help=True)
@@ -51,6 +63,10 @@ def _parameters(experiment: Experiment) -> list[inspect.Parameter]:
         params.append(inspect.Parameter("seed", keyword, annotation=Seed, default=0))
     params.append(inspect.Parameter("force", keyword, annotation=Force, default=False))
     params.append(inspect.Parameter("quiet", keyword, annotation=Quiet, default=False))
+    if experiment.many_fits:
+        params += [
+            inspect.Parameter(n, keyword, annotation=a, default=d) for n, a, d in DASK.options
+        ]
     return params
 
 
@@ -67,9 +83,12 @@ def command(experiment: Experiment):
     def run(**values: Any) -> None:
         out = check_output(Path(values.pop("out")), "dir", values.pop("force"))
         quiet = values.pop("quiet")
+        cluster = DASK.value(values) if experiment.many_fits else Cluster()
         values = {k: (str(v) if isinstance(v, StrEnum) else v) for k, v in values.items()}
         config = experiment.config_from_options(**values)
-        report(experiment.run(config, out, progress=not quiet), out)
+        with cluster.context():
+            result = experiment.run(config, out, progress=not quiet)
+        report(result, out)
 
     run.__name__ = f"reproduce_{experiment.name.replace('-', '_').replace('.', '_')}"
     run.__doc__ = experiment.help

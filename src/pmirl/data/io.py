@@ -14,8 +14,10 @@ last 15 samples of each trial are dropped (thesis Section 4.2,
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from pmirl.data.table import FORMATS, find_tables, read_table, write_table
 from pmirl.data.trial import DEFAULT_CUTOFFS, ReadReport, Trial
@@ -125,22 +127,27 @@ def read_trials(
 
 
 def load_trials(
-    data: str | Path | None,
-    subjects: Iterable[str | int] | None = None,
-    tasks: Iterable[int] | None = None,
-    drop_first: int | None = None,
-    drop_last: int | None = None,
+    data: str | Path | None, *selection: Any, **by_name: Any
 ) -> tuple[list[Trial], ReadReport]:
-    """:func:`read_trials` for an analysis that needs trials: at least one must be read.
+    """:func:`read_trials` (format detected) for an analysis that needs trials: at least one
+    must be read.
+
+    Args:
+        data: the folder or file (None: an error, the analysis was given no data).
+        selection, by_name: the arguments of :func:`read_trials` after ``format``, by position
+            or by name: ``subjects``, ``tasks``, ``drop_first``, ``drop_last``.
 
     Raises:
         ValueError: ``data`` is None, or no trial of the subjects and tasks was read.
     """
     if data is None:
         raise ValueError("no data folder given: set Config.data (or pass trials to run)")
-    trials, report = read_trials(
-        data, subjects=subjects, tasks=tasks, drop_first=drop_first, drop_last=drop_last
-    )
+    call = inspect.signature(read_trials).bind(data, "auto", *selection, **by_name)
+    call.apply_defaults()
+    trials, report = read_trials(*call.args, **call.kwargs)
     if not trials:
-        raise ValueError(f"{data}: no trials read (subjects {subjects}, tasks {tasks})")
+        wanted = call.arguments
+        raise ValueError(
+            f"{data}: no trials read (subjects {wanted['subjects']}, tasks {wanted['tasks']})"
+        )
     return trials, report

@@ -41,12 +41,11 @@ The pieces shared with Figure 4.5 and the demo are in the library:
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +55,7 @@ from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.fit import TaskFit, tasks_of
 from pmirl.navigation.scenes import choose_scene, scene_from_trial, subject_key
 from pmirl.navigation.simulate import SceneWalks, agent_walks, trial_hits
-from pmirl.report import spawn_seeds, to_jsonable, write_csv, write_json
+from pmirl.report import spawn_seeds, write_csv
 from pmirl.thesis import FIGURE_4_4 as THESIS_PARAMETERS
 from pmirl.thesis import MODULE_NAMES, TASK_MODULES, TASK_NAMES
 
@@ -366,41 +365,30 @@ def n_steps(config: Config, trials: Sequence[Trial], fits: dict | None = None) -
     return (0 if fits else len(tasks)) + len(tasks)
 
 
-def run(
-    config: Config,
-    out: Path | str,
-    progress: bool = True,
-    *,
-    trials: Sequence[Trial] | None = None,
-    fits: dict[int, TaskFit] | None = None,
-    advance: Callable[..., None] | None = None,
-) -> ExperimentResult:
+def run(config: Config, out: Path | str, progress: bool = True, **inputs: Any) -> ExperimentResult:
     """Draw Figure 4.4 and write ``figure-4.4.{png,csv,json}`` and ``figure-4.4-parameters.csv``.
 
     Args:
         config: the settings.
         out: output folder (created).
-        progress: show a rich progress bar (ignored when ``advance`` is given).
-        trials: the trials, if already read (default: :func:`load_trials` of ``config``).
-        fits: per task, the pooled fits, if already made (default: :meth:`Config.task_fits`).
-        advance: an outer progress callback (:func:`n_steps` calls) instead of a bar.
+        progress: show a rich progress bar (ignored when an ``advance`` callback is given).
+        inputs: ``trials`` (if already read), ``fits`` (per task, the pooled fits, if already
+            made) and ``advance`` (an outer progress callback of :func:`n_steps` calls):
+            :meth:`pmirl.navigation.simulate.SceneWalks.start`.
 
     Returns:
         The JSON content: ``config``, ``tasks`` (per task: the fit with the thesis's values,
         the scene shown, the human trials and the agent walks' outcomes), ``wall_time_s`` and
         ``files``.
     """
-    start = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    trials, read_report = config.given_or_load(trials)
-    tasks = tasks_of(trials, config.tasks)
+    walk = config.start(out, **inputs)
+    trials, tasks, out = walk.trials, walk.tasks, walk.out
     seeds = spawn_seeds(config.seed, 1 + len(tasks))
     with _common.progress(
-        n_steps(config, trials, fits), "Figure 4.4", progress and advance is None
+        n_steps(config, trials, walk.fits), "Figure 4.4", progress and walk.advance is None
     ) as bar:
-        step = advance or bar
-        fits = config.task_fits(trials, tasks, fits, seeds[0], step, "Figure 4.4")
+        step = walk.advance or bar
+        fits = config.task_fits(trials, tasks, walk.fits, seeds[0], step, "Figure 4.4")
         panels, rows, summary = [], [], {}
         for i, task in enumerate(tasks):
             step(0, description=f"Figure 4.4: task {task} walks")
@@ -421,15 +409,5 @@ def run(
         ),
         "json": str(out / f"{STEM}.json"),
     }
-    result = {
-        "experiment": STEM,
-        "config": to_jsonable(dataclasses.asdict(config)),
-        "read_report": None if read_report is None else read_report.summary(),
-        "sampling": config.sampling,
-        "modules": list(MODULE_NAMES),
-        "tasks": summary,
-        "wall_time_s": time.perf_counter() - start,
-        "files": files,
-    }
-    write_json(out / f"{STEM}.json", result)
-    return ExperimentResult(STEM, result, files)
+    content = {"sampling": config.sampling, "modules": list(MODULE_NAMES), "tasks": summary}
+    return ExperimentResult(STEM, walk.finish(STEM, config, files, content), files)

@@ -45,11 +45,10 @@ walk, counts, steps, end reached) and ``figure-4.5.json``.
 
 from __future__ import annotations
 
-import dataclasses
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -70,9 +69,7 @@ from pmirl.report import (
     fmt,
     markdown_table,
     spawn_seeds,
-    to_jsonable,
     write_csv,
-    write_json,
 )
 from pmirl.stats import bootstrap_interval
 from pmirl.thesis import TASK_NAMES
@@ -413,36 +410,25 @@ def _summary(config: Config, rows, records, reflex_eta, fits, tasks) -> dict:
     }
 
 
-def run(
-    config: Config,
-    out: Path | str,
-    progress: bool = True,
-    *,
-    trials: Sequence[Trial] | None = None,
-    fits: dict[int, TaskFit] | None = None,
-    advance: Callable[..., None] | None = None,
-) -> ExperimentResult:
+def run(config: Config, out: Path | str, progress: bool = True, **inputs: Any) -> ExperimentResult:
     """Count hits and draw Figure 4.5; write ``figure-4.5.{png,csv,json}`` and
     ``figure-4.5-trials.csv``.
 
-    Args: those of the Figure 4.4 run (``config``, ``out``, ``progress``; ``trials`` and
-    ``fits`` if already read / made; ``advance``, an outer progress callback of
-    :func:`n_steps` calls).
+    Args: those of the Figure 4.4 run (``config``, ``out``, ``progress``; ``inputs``:
+    ``trials`` and ``fits`` if already read / made, ``advance``, an outer progress callback of
+    :func:`n_steps` calls: :meth:`pmirl.navigation.simulate.SceneWalks.start`).
 
     Returns:
         The JSON content: ``config``, ``summary`` (rows of :data:`SUMMARY_COLUMNS`), ``table``
         (Markdown), ``records`` (every walk), ``reflex_eta`` (per task, when softmax),
         ``wall_time_s`` and ``files``.
     """
-    start = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    trials, read_report = config.given_or_load(trials)
-    tasks = tasks_of(trials, config.tasks)
+    walk = config.start(out, **inputs)
+    trials, tasks, out, fits = walk.trials, walk.tasks, walk.out, walk.fits
     seeds = spawn_seeds(config.seed, 3)
     total = n_steps(config, trials, fits)
-    with _common.progress(total, "Figure 4.5", progress and advance is None) as bar:
-        step = advance or bar
+    with _common.progress(total, "Figure 4.5", progress and walk.advance is None) as bar:
+        step = walk.advance or bar
         if "modular" in config.agents:
             fits = config.task_fits(trials, tasks, fits, seeds[0], step, "Figure 4.5")
         records, reflex_eta = _walk_tasks(config, trials, tasks, fits, seeds[1], step)
@@ -454,13 +440,5 @@ def run(
         "trials_csv": str(write_csv(out / f"{STEM}-trials.csv", records, TRIAL_COLUMNS)),
         "json": str(out / f"{STEM}.json"),
     }
-    result = {
-        "experiment": STEM,
-        "config": to_jsonable(dataclasses.asdict(config)),
-        "read_report": None if read_report is None else read_report.summary(),
-        **_summary(config, rows, records, reflex_eta, fits, tasks),
-        "wall_time_s": time.perf_counter() - start,
-        "files": files,
-    }
-    write_json(out / f"{STEM}.json", result)
-    return ExperimentResult(STEM, result, files)
+    content = _summary(config, rows, records, reflex_eta, fits, tasks)
+    return ExperimentResult(STEM, walk.finish(STEM, config, files, content), files)

@@ -50,15 +50,15 @@ import numpy as np
 from scipy.stats import chi2
 
 from pmirl import report as _common
-from pmirl.data.io import load_trials as _load_trials
+from pmirl.data.selection import DataSelection
 from pmirl.data.trial import Trial
 from pmirl.experiments.registry import ExperimentResult
-from pmirl.navigation.decisions import NavigationConfig, decisions
+from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.simulate import THESIS_PARAMETERS
 from pmirl.navigation.surface import (
     REGIONS,
     SurfaceSettings,
-    task_surface,
+    task_surfaces,
     weights_to_axes,
 )
 from pmirl.report import fmt, markdown_table, write_csv, write_json
@@ -79,10 +79,11 @@ GRID_COLUMNS = (
 
 
 @dataclass
-class Config(SurfaceSettings):
+class Config(SurfaceSettings, DataSelection):
     """Settings of the Figure 4.6 reproduction (module docstring).
 
-    Attributes (the surface's, :class:`pmirl.navigation.surface.SurfaceSettings`, among them):
+    Attributes (the trials', :class:`pmirl.data.selection.DataSelection`, and the surface's,
+    :class:`pmirl.navigation.surface.SurfaceSettings`, among them):
         data: the data folder (vr-walking or table, :func:`pmirl.data.io.read_trials`);
             required unless trials are passed to :func:`run`.
         tasks: the tasks (one panel each; 4 make the thesis's 2x2).
@@ -106,24 +107,18 @@ class Config(SurfaceSettings):
         dpi: PNG resolution.
     """
 
-    data: str | Path | None = None
     tasks: tuple[int, ...] = (1, 2, 3, 4)
-    subjects: tuple[str, ...] | None = None
     eta: str = "profile"
     seed: int = 0
     contour_drop: float = float(chi2.ppf(0.95, 2) / 2)
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
-    drop_first: int | None = None
-    drop_last: int | None = None
     dpi: int = 120
 
     def __post_init__(self) -> None:
+        DataSelection.__post_init__(self)
         super().__post_init__()
-        self.tasks = tuple(int(t) for t in self.tasks)
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):
             raise ValueError(f"Config: tasks must be distinct and non-empty, got {self.tasks}")
-        if self.subjects is not None:
-            self.subjects = tuple(str(s) for s in self.subjects)
         n = round(1.0 / self.grid_step) if self.grid_step > 0 else 0
         if not (0 < self.grid_step <= 0.5) or abs(n * self.grid_step - 1.0) > 1e-9:
             raise ValueError(
@@ -313,14 +308,6 @@ def plot(results: dict[int, dict], config: Config, path: Path, mode: str) -> Pat
 # ----- the experiment --------------------------------------------------------------------------
 
 
-def load_trials(config: Config) -> list[Trial]:
-    """The trials of ``config.data`` for the configured tasks and subjects."""
-    trials, _ = _load_trials(
-        config.data, config.subjects, config.tasks, config.drop_first, config.drop_last
-    )
-    return trials
-
-
 def _select(trials: list[Trial], config: Config) -> dict[int, list[Trial]]:
     out = {}
     for task in config.tasks:
@@ -419,15 +406,9 @@ def run(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    by_task = _select(load_trials(config) if trials is None else list(trials), config)
-    results: dict[int, dict] = {}
+    by_task = _select(list(config.given_or_load(trials)[0]), config)
     with _common.progress(len(by_task), "Figure 4.6", progress) as advance:
-        for task, mine in by_task.items():
-            data, report = decisions(mine, config.navigation)
-            results[task] = task_surface(data, config.surface(), seed=config.seed)
-            results[task]["n_trials"] = len(mine)
-            results[task]["decisions_report"] = report["total"]
-            advance()
+        results = task_surfaces(by_task, config.navigation, config.surface(), config.seed, advance)
     other = "fixed" if config.eta == "profile" else "profile"
     rows = []
     for task, r in results.items():

@@ -45,6 +45,7 @@ from pmirl.navigation.fit import (
 )
 from pmirl.navigation.fit import WEIGHT_NAMES as WEIGHTS
 from pmirl.navigation.scenes import subject_key
+from pmirl.parallel import map_units
 from pmirl.report import cells, fmt, markdown_table, spawn_seeds, write_csv, write_json
 from pmirl.stats import between_subjects, mean_interval
 
@@ -419,23 +420,32 @@ def _task_trials(config: Config, trials) -> list[Trial]:
     return sorted(trials, key=lambda t: (subject_key(t.subject), t.trial))
 
 
+def _trial_unit(unit: tuple, _seed: int) -> dict:
+    """One trial's fit, or the reason it is skipped: a work unit (seeded by its own seed)."""
+    trial, config, seed = unit
+    key = {"subject": trial.subject, "trial": trial.trial}
+    try:
+        data, _ = decisions([trial], config.navigation)
+    except ValueError as err:
+        return {**key, "reason": str(err)}
+    if len(data) < config.min_decisions:
+        return {**key, "reason": f"{len(data)} decisions < {config.min_decisions}"}
+    return {**key, **fit_trial(data, config, seed)}
+
+
+def _subject_unit(unit: tuple, _seed: int) -> dict:
+    """One subject's fit on all its trials of the task: a work unit (its own seed)."""
+    trials, config, seed = unit
+    data, _ = decisions(trials, config.navigation)
+    return fit_subject(data, config, seed)
+
+
 def _fit_trials(config: Config, trials, seeds, advance) -> tuple[list[dict], list[dict]]:
-    """One fit per trial with enough decisions; the others listed with the reason."""
-    rows, skipped = [], []
-    for trial, seed in zip(trials, seeds, strict=False):
-        key = {"subject": trial.subject, "trial": trial.trial}
-        try:
-            data, _ = decisions([trial], config.navigation)
-        except ValueError as err:
-            skipped.append({**key, "reason": str(err)})
-            advance()
-            continue
-        if len(data) < config.min_decisions:
-            skipped.append({**key, "reason": f"{len(data)} decisions < {config.min_decisions}"})
-        else:
-            rows.append({**key, **fit_trial(data, config, seed)})
-        advance()
-    return rows, skipped
+    """One fit per trial with enough decisions; the others listed with the reason. Each trial
+    is a work unit (:func:`pmirl.parallel.map_units`)."""
+    units = dict(enumerate((t, config, s) for t, s in zip(trials, seeds, strict=False)))
+    done = list(map_units(_trial_unit, units, advance=advance).values())
+    return [r for r in done if "reason" not in r], [r for r in done if "reason" in r]
 
 
 def _between(trial_rows: list[dict], config: Config) -> list[dict]:
@@ -480,11 +490,11 @@ def run(
         trial_rows, skipped = _fit_trials(config, trials, seeds, advance)
         subject_fits = {}
         if config.subject_fits:
-            for subject, seed in zip(subjects, seeds[len(trials) :], strict=True):
-                mine = [t for t in trials if t.subject == subject]
-                data, _ = decisions(mine, config.navigation)
-                subject_fits[subject] = fit_subject(data, config, seed)
-                advance()
+            units = {
+                subject: ([t for t in trials if t.subject == subject], config, seed)
+                for subject, seed in zip(subjects, seeds[len(trials) :], strict=True)
+            }
+            subject_fits = map_units(_subject_unit, units, advance=advance)
     if not trial_rows:
         raise ValueError(
             "no trial could be fitted (all skipped): "

@@ -46,7 +46,7 @@ import numpy as np
 
 from pmirl import report as _common
 from pmirl.experiments.registry import ExperimentResult
-from pmirl.navigation.decisions import NavigationConfig, decisions
+from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.fit import (
     DISCOUNT_NAMES,
     WEIGHT_NAMES,
@@ -54,8 +54,8 @@ from pmirl.navigation.fit import (
 )
 from pmirl.navigation.recovery import (
     RecoverySettings,
-    fit_and_compare,
     overall_coverage,
+    recover,
     summarize,
     truth_values,
 )
@@ -335,18 +335,22 @@ def _fit_all(config: Config, trials, truth: dict, progress: bool) -> tuple[list,
         estimate_eta=True, eta_max=config.eta_max, discount_bounds=config.discount_bounds
     )
     keys = [(s, t) for s in truth["subjects"] for t in config.tasks]
+    units = {
+        (subject, task): (
+            [t for t in trials if t.subject == subject and t.task == task],
+            truth_values(truth["subjects"][subject][str(task)]),
+            seed,
+        )
+        for (subject, task), seed in zip(keys, spawn_seeds(config.seed, len(keys)), strict=True)
+    }
     rows: list[dict] = []
     fits: list[dict] = []
     with _common.progress(len(keys), "recovery fits", progress) as advance:
-        for (subject, task), seed in zip(keys, spawn_seeds(config.seed, len(keys)), strict=True):
-            mine = [t for t in trials if t.subject == subject and t.task == task]
-            data, report = decisions(mine, config.navigation)
-            true = truth_values(truth["subjects"][subject][str(task)])
-            res = fit_and_compare(data, true, model, config, seed)
-            excluded = report["total"]["excluded"]
-            fits.append({"subject": subject, "task": task, **res["fit"], "excluded": excluded})
-            rows += [{"subject": subject, "task": task, **r} for r in res["rows"]]
-            advance()
+        done = recover(units, config.navigation, model, config, advance)
+    for (subject, task), res in done.items():
+        key = {"subject": subject, "task": task}
+        fits.append({**key, **res["fit"], "excluded": res["excluded"]})
+        rows += [{**key, **r} for r in res["rows"]]
     return rows, fits
 
 

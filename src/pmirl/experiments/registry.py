@@ -8,8 +8,9 @@ a data folder, its command-line options), and
 
 - ``pmirl reproduce NAME`` has one command per entry, generated from it
   (:mod:`pmirl.cli.reproduce`); every command gets ``--out``, ``--seed`` (when the config is
-  seeded) and ``--quiet``, and ``--data`` when the experiment needs data (with the cut-offs,
-  :data:`CUTOFFS`, in its options);
+  seeded) and ``--quiet``, ``--data`` when the experiment needs data (with the cut-offs,
+  :data:`CUTOFFS`, in its options), and ``--scheduler`` / ``--workers`` when it fits more
+  than one model (:attr:`Experiment.many_fits`);
 - the demo composes experiments through :func:`run` (no experiment imports another).
 
 Adding an experiment: write its module, then one :func:`register` call (or an entry in
@@ -117,6 +118,9 @@ class Experiment:
         needs_data: whether it reads a data folder (``Config.data``, ``--data``).
         options: its own command-line options (besides out, data, seed, quiet).
         default_out: the default output folder.
+        many_fits: it fits more than one model (its command takes ``--scheduler`` and
+            ``--workers``: the run's work units go to that Dask cluster,
+            :func:`pmirl.parallel.cluster`).
     """
 
     name: str
@@ -125,6 +129,7 @@ class Experiment:
     needs_data: bool = False
     options: tuple[Option, ...] = ()
     default_out: str | None = None
+    many_fits: bool = True
 
     def load(self) -> ModuleType:
         """The experiment's module (imported on first use)."""
@@ -228,6 +233,7 @@ for _experiment in (
             ),
             Option("size", int, "Grid side.", 20),
         ),
+        many_fits=False,
     ),
     Experiment(
         "figure-4.2",

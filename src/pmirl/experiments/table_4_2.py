@@ -42,6 +42,8 @@ from pmirl.navigation.fit import (
     MODULE_NAMES,
     THESIS_DISCOUNT_BOUNDS,
     navigation_model,
+    parameter_cells,
+    parameter_columns,
 )
 from pmirl.report import (
     cells,
@@ -322,16 +324,7 @@ def _per_decision_table(rows: list[dict]) -> str:
 
 
 def _parameter_table(study: dict) -> str:
-    header = [
-        "task",
-        "source",
-        *[f"r {m}" for m in MODULE_NAMES],
-        *[f"γ {m}" for m in MODULE_NAMES],
-        "radii",
-        "eta",
-        "LL",
-        "at bounds",
-    ]
+    header = ["task", "source", *parameter_columns(MODULE_NAMES), "radii", "eta", "LL", "at bounds"]
     body = []
     for task, result in study["tasks"].items():
         fit = result["fit"]
@@ -345,8 +338,7 @@ def _parameter_table(study: dict) -> str:
             [
                 task,
                 f"ours ({fit['optimizer']})",
-                *[fmt(fit["normalized_rewards"].get(m), 3) for m in MODULE_NAMES],
-                *[fmt(fit["discounts"].get(m), 3) for m in MODULE_NAMES],
+                *parameter_cells(fit, MODULE_NAMES),
                 radii,
                 fmt(fit["eta"], 1),
                 fmt(fit["log_likelihood"], 1),

@@ -554,6 +554,20 @@ def fit_study(trials: Sequence[Trial], by: str = "pooled", **options: Any) -> di
     return to_jsonable(out)
 
 
+def parameter_columns(modules: Sequence[str]) -> list[str]:
+    """The table columns of a fit's normalised rewards and discounts: ``r m`` then ``γ m``."""
+    return [f"r {m}" for m in modules] + [f"γ {m}" for m in modules]
+
+
+def parameter_cells(fit: dict, modules: Sequence[str], digits: int = 3) -> list[str]:
+    """The cells of :func:`parameter_columns` from a fit summary (:func:`fit_summary`; a
+    module it lacks is n/a)."""
+    rewards, discounts = fit["normalized_rewards"], fit["discounts"]
+    return [fmt(rewards.get(m), digits) for m in modules] + [
+        fmt(discounts.get(m), digits) for m in modules
+    ]
+
+
 def fit_table(study: dict) -> str:
     """A plain-text (Markdown) table of a :func:`fit_study` result."""
     from pmirl.report import markdown_table
@@ -564,15 +578,14 @@ def fit_table(study: dict) -> str:
     modules = fits[0]["modules"]
     key_cols = [k for k in ("task", "subject", "trial") if k in fits[0]]
     with_radius = any(m.get("radius_bounds") for m in study["settings"]["model"]["modules"])
-    header = key_cols + ["N"] + [f"r {m}" for m in modules] + [f"γ {m}" for m in modules]
+    header = key_cols + ["N"] + parameter_columns(modules)
     if with_radius:
         header += [f"radius {m}" for m in modules]
     header += ["eta", "LL", "LL thesis (eta=1)"]
     rows = []
     for f in fits:
         row = [str(f[k]) for k in key_cols] + [str(f["n_decisions"])]
-        row += [fmt(f["normalized_rewards"][m], 3) for m in modules]
-        row += [fmt(f["discounts"][m], 3) for m in modules]
+        row += parameter_cells(f, modules)
         if with_radius:
             row += [fmt(f["radii"][m], 3) for m in modules]
         row += [

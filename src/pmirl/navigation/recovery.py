@@ -16,6 +16,7 @@ import numpy as np
 
 from pmirl.fitting.intervals import fit_intervals
 from pmirl.model import ModularModel
+from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.navigation.fit import (
     DISCOUNT_NAMES,
     WEIGHT_NAMES,
@@ -150,6 +151,42 @@ def fit_and_compare(
         "wall_time_s": result.wall_time,
     }
     return {"fit": fit, "rows": rows}
+
+
+def _recovery_unit(unit: tuple, _seed: int) -> dict:
+    """One subject and task: decisions, fit, comparison (a work unit of :func:`recover`,
+    seeded by its own seed); with the decisions ``excluded``."""
+    trials, truth, seed, navigation, model, settings = unit
+    data, report = decisions(trials, navigation)
+    result = fit_and_compare(data, truth, model, settings, seed)
+    return {**result, "excluded": report["total"]["excluded"]}
+
+
+def recover(
+    units: dict,
+    navigation: NavigationConfig,
+    model: ModularModel,
+    settings: RecoverySettings,
+    advance=None,
+) -> dict:
+    """:func:`fit_and_compare` of every unit, each a work unit
+    (:func:`pmirl.parallel.map_units`: in this process or on the cluster of an enclosing
+    :func:`pmirl.parallel.cluster` block; the same results).
+
+    Args:
+        units: key (e.g. ``(subject, task)``) -> ``(trials, truth, seed)``: the trials to fit,
+            the true values (:func:`truth_values`) and the fit's seed.
+        navigation: how trajectories become decisions.
+        model, settings: the model fitted and how (:class:`RecoverySettings`).
+        advance: called once per finished unit.
+
+    Returns:
+        key -> ``{"fit", "rows", "excluded"}``, in the units' order.
+    """
+    from pmirl.parallel import map_units
+
+    work = {k: (*u, navigation, model, settings) for k, u in units.items()}
+    return map_units(_recovery_unit, work, advance=advance)
 
 
 def identification(

@@ -501,6 +501,33 @@ class SceneWalks(DataSelection):
 
         return FitSettings(self.method, random_state=seed, options=self.fit_options or {})
 
+    def start(
+        self,
+        out: Path | str,
+        trials: Sequence[Trial] | None = None,
+        fits: dict | None = None,
+        advance: Callable[..., None] | None = None,
+    ) -> WalkRun:
+        """Start a run in ``out`` (created): the inputs a caller such as the demo may give
+        instead of letting the run read and fit.
+
+        Args:
+            out: the output folder.
+            trials: the trials, if already read (default: :meth:`load`).
+            fits: per task, the pooled fits, if already made (default: :meth:`task_fits`).
+            advance: an outer progress callback instead of the run's own bar.
+        """
+        from time import perf_counter
+
+        from pmirl.navigation.fit import tasks_of
+
+        started = perf_counter()
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        trials, report = self.given_or_load(trials)
+        tasks = tasks_of(trials, self.tasks)
+        return WalkRun(out, trials, report, tasks, fits, advance, started)
+
     def task_fits(
         self,
         trials: Sequence[Trial],
@@ -533,6 +560,48 @@ class SceneWalks(DataSelection):
         if missing:
             raise ValueError(f"no fit given for task(s) {missing}")
         return fits
+
+
+@dataclass(frozen=True)
+class WalkRun:
+    """A started run of agents walking the humans' scenes (:meth:`SceneWalks.start`): what it
+    was given or read.
+
+    Attributes:
+        out: the output folder (created).
+        trials: the trials (given, or read from the selection).
+        read_report: the reader's report (None when the trials were given).
+        tasks: the tasks to process (the selection's present in the trials, sorted).
+        fits: per task, the pooled fits given (None: the run fits them).
+        advance: an outer progress callback given instead of a bar (None: the run's own bar).
+        started: :func:`time.perf_counter` at the start.
+    """
+
+    out: Path
+    trials: Sequence[Trial]
+    read_report: Any
+    tasks: list[int]
+    fits: dict | None
+    advance: Callable[..., None] | None
+    started: float
+
+    def finish(self, stem: str, config: Any, files: dict, content: dict) -> dict:
+        """Write ``out/STEM.json``: the experiment, its config, the read report, ``content``,
+        the wall time and ``files``; return that content."""
+        from time import perf_counter
+
+        from pmirl.report import to_jsonable, write_json
+
+        result = {
+            "experiment": stem,
+            "config": to_jsonable(dataclasses.asdict(config)),
+            "read_report": None if self.read_report is None else self.read_report.summary(),
+            **content,
+            "wall_time_s": perf_counter() - self.started,
+            "files": files,
+        }
+        write_json(self.out / f"{stem}.json", result)
+        return result
 
 
 def check_walk_settings(

@@ -22,6 +22,7 @@ from pmirl.fitting import FitResult
 from pmirl.fitting.intervals import delta_covariance
 from pmirl.model import ModularModel
 from pmirl.modules import Module
+from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.navigation.fit import (
     MODULE_NAMES,
     ScaledFit,
@@ -381,3 +382,38 @@ def task_surface(data, settings: SurfaceSettings, seed: int = 0) -> dict:
         "batch_vs_newton_max_abs_diff": float(np.abs(ll_profile - ll_newton).max()),
         "concavity": concavity,
     }
+
+
+def _trials_surface(unit: tuple, seed: int) -> dict:
+    """One task's surface from its trials: a work unit of :func:`task_surfaces` (seeded by the
+    unit's own seed, the same for every task, not ``seed``)."""
+    trials, navigation, settings, surface_seed = unit
+    data, report = decisions(trials, navigation)
+    result = task_surface(data, settings, seed=surface_seed)
+    result["n_trials"] = len(trials)
+    result["decisions_report"] = report["total"]
+    return result
+
+
+def task_surfaces(
+    by_task: dict[int, list],
+    navigation: NavigationConfig,
+    settings: SurfaceSettings,
+    seed: int = 0,
+    advance=None,
+) -> dict[int, dict]:
+    """:func:`task_surface` of each task's trials (with ``n_trials`` and the
+    ``decisions_report``), each task a work unit (:func:`pmirl.parallel.map_units`: in this
+    process or on the cluster of an enclosing :func:`pmirl.parallel.cluster` block).
+
+    Args:
+        by_task: task -> its trials.
+        navigation: how trajectories become decisions.
+        settings: the surface's settings.
+        seed: the seed of every task's fit and checks.
+        advance: called once per finished task.
+    """
+    from pmirl.parallel import map_units
+
+    units = {task: (trials, navigation, settings, seed) for task, trials in by_task.items()}
+    return map_units(_trials_surface, units, advance=advance)
