@@ -236,11 +236,19 @@ def _check_walk(n_steps, burn_in, thinning, alpha, prior_scale) -> None:
         raise ValueError(f"prior_scale must be positive or None, got {prior_scale}")
 
 
+def action_counts(states, actions, n_states: int, n_actions: int) -> np.ndarray:
+    """``[S, A]`` how often each action was demonstrated in each state (samples checked by
+    :func:`check_samples`)."""
+    states, actions = check_samples(states, actions, n_states, n_actions)
+    counts = np.zeros((n_states, n_actions))
+    np.add.at(counts, (states, actions), 1.0)
+    return counts
+
+
 def _log_posterior(mdp: TabularMDP, states, actions, alpha: float, prior_scale):
     """``(reward, q) -> log posterior``: the Boltzmann likelihood of the observed states only
     (``counts[k, a]`` of action ``a`` at observed state ``k``) plus the Laplace prior."""
-    counts_full = np.zeros((mdp.n_states, mdp.n_actions))
-    np.add.at(counts_full, (states, actions), 1.0)
+    counts_full = action_counts(states, actions, mdp.n_states, mdp.n_actions)
     observed = np.flatnonzero(counts_full.sum(axis=1))
     counts = counts_full[observed]
     visits = counts.sum(axis=1)

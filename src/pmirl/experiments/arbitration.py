@@ -154,9 +154,8 @@ class Config:
     @property
     def study(self) -> RuleStudy:
         """How the rules are fitted and compared (:class:`RuleStudy`)."""
-        fits = RuleFits(self.rules, self.folds, self.n_starts, self.cmaes_evaluations)
         return RuleStudy(
-            fits,
+            RuleFits.of(self),
             self.navigation,
             self.subject_cv,
             self.walks_per_trial,

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pmirl import report
 from pmirl.arbitration import RULES
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.arbitration_study import (
@@ -44,15 +45,6 @@ from pmirl.navigation.arbitration_study import (
 )
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.rules import RuleFits
-from pmirl.report import (
-    fmt,
-    markdown_table,
-    progress,
-    spawn_seeds,
-    to_jsonable,
-    write_csv,
-    write_json,
-)
 
 STEM = "arbitration-recovery"
 RECOVERY_COLUMNS = ("rule", "dataset", "parameter", "true", "fitted")
@@ -106,9 +98,8 @@ class Config:
     @property
     def recovery(self) -> RuleRecovery:
         """How the data sets are made and fitted (:class:`RuleRecovery`)."""
-        fits = RuleFits(self.rules, self.folds, self.n_starts, self.cmaes_evaluations)
         return RuleRecovery(
-            fits,
+            RuleFits.of(self),
             self.navigation,
             self.n_trials,
             self.n_subjects,
@@ -154,19 +145,22 @@ def plot_confusion(result: dict, path: Path, dpi: int) -> Path:
 def markdown(result: dict, summary: list[dict]) -> str:
     """The confusion matrix and the parameter recovery as Markdown tables."""
     rules = result["rules"]
-    table = markdown_table(
-        [[r] + [fmt(v) for v in row] for r, row in zip(rules, result["matrix"], strict=True)],
+    table = report.markdown_table(
+        [
+            [r] + [report.fmt(v) for v in row]
+            for r, row in zip(rules, result["matrix"], strict=True)
+        ],
         ["generating \\ winner"] + rules,
     )
-    recovery = markdown_table(
+    recovery = report.markdown_table(
         [
             [
                 s["rule"],
                 s["parameter"],
-                fmt(s["true"], 3),
-                fmt(s["fitted_mean"], 3),
-                fmt(s["fitted_sd"], 3),
-                fmt(s["rmse"], 3),
+                report.fmt(s["true"], 3),
+                report.fmt(s["fitted_mean"], 3),
+                report.fmt(s["fitted_sd"], 3),
+                report.fmt(s["rmse"], 3),
             ]
             for s in summary
         ],
@@ -181,7 +175,7 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     records, rows = [], []
-    seeds = spawn_seeds(config.seed, len(config.rules) * config.n_datasets)
+    seeds = report.spawn_seeds(config.seed, len(config.rules) * config.n_datasets)
     jobs = [(rule, i) for rule in config.rules for i in range(config.n_datasets)]
     with _progress(len(jobs), progress) as advance:
         for (rule, i), seed in zip(jobs, seeds, strict=True):
@@ -194,23 +188,23 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
     result["tie_se"] = config.tie_se
     summary_rows = recovery_summary(rows)
     files = {
-        "confusion": write_json(out / "confusion.json", result),
+        "confusion": report.write_json(out / "confusion.json", result),
         "figure": plot_confusion(result, out / "confusion.png", config.dpi),
-        "csv": write_csv(out / "recovery.csv", rows, RECOVERY_COLUMNS),
+        "csv": report.write_csv(out / "recovery.csv", rows, RECOVERY_COLUMNS),
         "markdown": out / f"{STEM}.md",
     }
     files["markdown"].write_text(markdown(result, summary_rows))
     summary = {
-        "settings": to_jsonable(dataclasses.asdict(config)),
+        "settings": report.to_jsonable(dataclasses.asdict(config)),
         "true_parameters": TRUE_PARAMETERS,
         "confusion": result,
         "datasets": records,
         "recovery": summary_rows,
         "wall_time_s": time.perf_counter() - start,
     }
-    files["json"] = write_json(out / f"{STEM}.json", to_jsonable(summary))
+    files["json"] = report.write_json(out / f"{STEM}.json", report.to_jsonable(summary))
     return ExperimentResult(STEM, summary, files)
 
 
 def _progress(total: int, enabled: bool):
-    return progress(total, "arbitration recovery: data sets", enabled)
+    return report.progress(total, "arbitration recovery: data sets", enabled)

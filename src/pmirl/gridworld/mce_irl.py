@@ -39,7 +39,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from pmirl._jax import jax, jnp, require_x64
-from pmirl.bayesian_irl import as_mdp, check_samples
+from pmirl.bayesian_irl import action_counts, as_mdp
 from pmirl.mdp import TabularMDP
 
 
@@ -137,25 +137,15 @@ class MaxCausalEntropyIRL:
                 f"{self.max_iter}"
             )
 
-    def fit(
-        self, mdp: TabularMDP | tuple[np.ndarray, float], states, actions
-    ) -> MaxCausalEntropyIRL:
-        """Maximise the penalised causal log likelihood of ``(states[i], actions[i])``.
+    def fit(self, mdp: TabularMDP | tuple, states, actions) -> MaxCausalEntropyIRL:
+        """Maximise the penalised causal log likelihood of the samples; returns ``self``.
 
-        Args:
-            mdp: a :class:`~pmirl.mdp.TabularMDP` (its reward is ignored) or a
-                ``(transitions[S, A, S], gamma)`` pair.
-            states: ``[N]`` int expert states.
-            actions: ``[N]`` int expert actions.
-
-        Returns:
-            ``self``.
+        The arguments are those of :meth:`pmirl.bayesian_irl.BayesianIRL.fit` (the dynamics and
+        discount of ``mdp``, its reward ignored; the expert's ``[N]`` states and actions).
         """
         require_x64()
         mdp = as_mdp(mdp)
-        states, actions = check_samples(states, actions, mdp.n_states, mdp.n_actions)
-        counts = np.zeros((mdp.n_states, mdp.n_actions))
-        np.add.at(counts, (states, actions), 1.0)
+        counts = action_counts(states, actions, mdp.n_states, mdp.n_actions)
         n_iterations = soft_iterations(mdp.gamma, self.tol)
         args = (
             jnp.asarray(mdp.transitions),

@@ -57,6 +57,11 @@ class RuleFits:
         if self.n_starts < 1 or self.cmaes_evaluations < 1:
             raise ValueError("n_starts and cmaes_evaluations must be >= 1")
 
+    @classmethod
+    def of(cls, settings) -> RuleFits:
+        """The fit settings of any object with these fields' names (an experiment's Config)."""
+        return cls(*(getattr(settings, f.name) for f in dataclasses.fields(cls)))
+
 
 def rule_model(rule: str, base: ModularModel | None = None) -> ModularModel:
     """The navigation model (default :func:`navigation_model`) with the modules combined by
