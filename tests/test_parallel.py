@@ -172,3 +172,27 @@ def test_study_loops_in_a_cluster_block_equal_serial():
     assert list(there[2]) == [2, 3]
     for task in (2, 3):
         np.testing.assert_array_equal(there[2][task], here[2][task])
+
+
+def _double(unit, seed, advance=None):
+    if advance is not None:
+        advance(unit)  # in this process the unit advances the bar itself
+    return unit * 2
+
+
+def test_progress_steps_are_the_same_in_process_and_on_a_cluster():
+    counted = []
+
+    def advance(n=1, description=None):
+        counted.append(n)
+
+    units = {"a": 1, "b": 3}
+    assert map_units(_double, units, advance=advance, steps=units) == {"a": 2, "b": 6}
+    assert counted == [1, 3]
+    counted.clear()
+    with distributed.Client(
+        processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
+    ) as client:
+        done = map_units(_double, units, client=client, advance=advance, steps=units)
+    assert done == {"a": 2, "b": 6}
+    assert sorted(counted) == [1, 3]  # each unit's steps once it finished

@@ -156,6 +156,7 @@ def map_units(
     scheduler: str | None = None,
     workers: int | None = None,
     advance: Callable[..., None] | None = None,
+    steps: Mapping[Hashable, int] | None = None,
 ) -> dict[Hashable, T]:
     """``{key: fn(unit, unit_seed(seed, key))}`` for every unit, in the units' order.
 
@@ -167,7 +168,10 @@ def map_units(
         scheduler: address of a running Dask scheduler (e.g. ``"tcp://10.0.0.1:8786"``).
         workers: size of a local cluster started for this call (``workers=1``: in this
             process).
-        advance: called once per finished unit (a progress bar's step).
+        advance: a progress callback (``advance(n=1)``): called once per finished unit.
+        steps: with ``advance``, the progress steps of each unit (by key): in this process
+            ``fn(unit, seed, advance)`` advances the bar itself; on a cluster, ``advance(n)``
+            with the unit's steps when it finishes.
 
     With none of ``client``, ``scheduler``, ``workers``: the cluster of the innermost
     :func:`cluster` block, else this process.
@@ -182,13 +186,15 @@ def map_units(
     if client is None and scheduler is None and workers == 1:
         out = {}
         for k, s in zip(keys, seeds, strict=True):
-            out[k] = fn(units[k], s)
-            advance()
+            out[k] = fn(units[k], s, advance) if steps is not None else fn(units[k], s)
+            if steps is None:
+                advance()
         return out
     with dask_client(client, scheduler, workers) as dask:
         futures = dask.map(fn, [units[k] for k in keys], seeds, pure=False)
-        for _ in _distributed().as_completed(futures):
-            advance()
+        key_of = {f.key: k for f, k in zip(futures, keys, strict=True)}
+        for done in _distributed().as_completed(futures):
+            advance(1 if steps is None else steps[key_of[done.key]])
         results = dask.gather(futures)
     return dict(zip(keys, results, strict=True))
 

@@ -49,8 +49,9 @@ from pmirl.experiments import registry
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.fitting import METHODS
 from pmirl.fitting.result import model_to_dict
-from pmirl.navigation.decisions import NavigationConfig, decisions
-from pmirl.navigation.evaluate import EvalSettings, evaluate_decisions, evaluation_table, n_fits
+from pmirl.navigation.decisions import NavigationConfig
+from pmirl.navigation.evaluate import EvalSettings, evaluation_table, n_fits
+from pmirl.navigation.evaluate import _evaluate_task as evaluate_task
 from pmirl.navigation.fit import TaskFit, navigation_model
 from pmirl.navigation.recovery import (
     IDENTIFIABLE_REWARD,
@@ -59,6 +60,7 @@ from pmirl.navigation.recovery import (
     truth_by_task,
 )
 from pmirl.navigation.simulate import DEFAULT_ETA, THESIS_PARAMETERS, simulate_study, write_study
+from pmirl.parallel import map_units
 from pmirl.report import cells, fmt, markdown_table, spawn_seeds, to_jsonable, write_json
 from pmirl.report import progress as progress_bar
 from pmirl.thesis import TASK_NAMES
@@ -420,22 +422,25 @@ def _eval_settings(settings: dict, folds: int, seed: int) -> EvalSettings:
 
 
 def _fit_and_evaluate(trials, folds, settings, seed, model, advance) -> tuple[dict, dict, dict]:
-    """Per task: the evaluation (Table 4.2 metrics), the pooled fit and the data counts."""
+    """Per task: the evaluation (Table 4.2 metrics), the pooled fit and the data counts. Each
+    task is a work unit (:func:`pmirl.parallel.map_units`, on the cluster of an enclosing
+    :func:`pmirl.parallel.cluster` block)."""
     evaluation, fits, per_task = {}, {}, {}
-    for task, n_folds in folds.items():
-        mine = [t for t in trials if t.task == task]
-        data, report = decisions(mine, NavigationConfig())
-        advance(0, description=f"task {task}: fitting and evaluating ({len(data)} decisions)")
-        result = evaluate_decisions(
-            data, model, _eval_settings(settings, n_folds, seed), advance=advance
-        )
-        result["decisions_report"] = report["total"]
+    mine = {task: [t for t in trials if t.task == task] for task in folds}
+    units = {
+        task: (mine[task], NavigationConfig(), model, _eval_settings(settings, n, seed))
+        for task, n in folds.items()
+    }
+    steps = {task: unit[3].n_fits(1, len(model.modules)) for task, unit in units.items()}
+    advance(0, description=f"tasks {', '.join(map(str, folds))}: fitting and evaluating")
+    done = map_units(evaluate_task, units, advance=advance, steps=steps)
+    for task, result in done.items():
         evaluation[str(task)] = result
         fits[task] = TaskFit.from_summary(task, result["fit"], model)
-        total = report["total"]
+        total = result["decisions_report"]
         per_task[task] = {
-            "n_subjects": len({t.subject for t in mine}),
-            "n_trials": len(mine),
+            "n_subjects": len({t.subject for t in mine[task]}),
+            "n_trials": len(mine[task]),
             **{k: total[k] for k in ("n_samples", "n_decisions", "excluded")},
         }
     return evaluation, fits, per_task
