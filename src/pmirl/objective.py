@@ -142,29 +142,37 @@ def pure_objective(spec: _Spec, theta, distance, weights, l1, scan: bool = False
 
 
 # Module-level jit with the (frozen, hashable) spec as a static argument: every objective of the
-# same model and padded shape shares one compilation.
+# same model and padded shape shares one compilation. Each returns one array (one transfer to
+# the host per call) and takes ``theta`` as a NumPy array (no separate device_put): an optimizer
+# calls these thousands of times, and the per-call overhead was as large as the computation on
+# a few thousand decisions (docs/speed.md).
 @partial(jax.jit, static_argnums=0)
 def _single(spec, theta, *args):
-    return pure_objective(spec, theta, *args)
+    return jnp.stack(pure_objective(spec, theta, *args))
 
 
 @partial(jax.jit, static_argnums=0)
 def _batch(spec, thetas, *args):
-    return jax.vmap(lambda th: pure_objective(spec, th, *args))(thetas)
+    return jnp.stack(jax.vmap(lambda th: pure_objective(spec, th, *args))(thetas))
 
 
 def _penalized(spec, *args):
     return lambda th: pure_objective(spec, th, *args, scan=True)[1]
 
 
+def _flat_value_and_grad(spec, theta, *args):
+    value, grad = jax.value_and_grad(_penalized(spec, *args))(theta)
+    return jnp.concatenate([value[None], grad])
+
+
 @partial(jax.jit, static_argnums=0)
 def _value_and_grad(spec, theta, *args):
-    return jax.value_and_grad(_penalized(spec, *args))(theta)
+    return _flat_value_and_grad(spec, theta, *args)
 
 
 @partial(jax.jit, static_argnums=0)
 def _batch_value_and_grad(spec, thetas, *args):
-    return jax.vmap(jax.value_and_grad(_penalized(spec, *args)))(thetas)
+    return jax.vmap(lambda th: _flat_value_and_grad(spec, th, *args))(thetas)
 
 
 @partial(jax.jit, static_argnums=(0, 1))
@@ -268,39 +276,39 @@ class Objective:
         """Weighted sum of per-decision log likelihoods (eq. 2.5) at ``theta``."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        return float(_single(self._spec, jnp.asarray(theta), *self._args)[0])
+        return float(np.asarray(_single(self._spec, theta, *self._args))[0])
 
     def penalized(self, theta) -> float:
         """Eq. 2.7: log likelihood minus the L1 term."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        return float(_single(self._spec, jnp.asarray(theta), *self._args)[1])
+        return float(np.asarray(_single(self._spec, theta, *self._args))[1])
 
     def batch(self, thetas) -> tuple[np.ndarray, np.ndarray]:
         """Log likelihood and penalised objective of a population ``[P, D]`` in one call."""
         thetas = self.model.check_theta(np.atleast_2d(thetas))
         self.n_evaluations += thetas.shape[0]
-        ll, pen = _batch(self._spec, jnp.asarray(thetas), *self._args)
-        return np.asarray(ll), np.asarray(pen)
+        ll, pen = np.asarray(_batch(self._spec, thetas, *self._args))
+        return ll, pen
 
     def value_and_grad(self, theta) -> tuple[float, np.ndarray]:
         """Penalised objective and its exact gradient (autodiff)."""
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
-        value, grad = _value_and_grad(self._spec, jnp.asarray(theta), *self._args)
-        return float(value), np.asarray(grad)
+        out = np.asarray(_value_and_grad(self._spec, theta, *self._args))
+        return float(out[0]), out[1:]
 
     def batch_value_and_grad(self, thetas) -> tuple[np.ndarray, np.ndarray]:
         """Penalised objectives ``[P]`` and gradients ``[P, D]`` of a population in one call."""
         thetas = self.model.check_theta(np.atleast_2d(thetas))
         self.n_evaluations += thetas.shape[0]
-        value, grad = _batch_value_and_grad(self._spec, jnp.asarray(thetas), *self._args)
-        return np.asarray(value), np.asarray(grad)
+        out = np.asarray(_batch_value_and_grad(self._spec, thetas, *self._args))
+        return out[:, 0], out[:, 1:]
 
     def hessian(self, theta, penalized: bool = False) -> np.ndarray:
         """Hessian ``[D, D]`` of the log likelihood (or of the penalised objective)."""
         theta = self.model.check_theta(theta)
-        return np.asarray(_hessian(self._spec, bool(penalized), jnp.asarray(theta), *self._args))
+        return np.asarray(_hessian(self._spec, bool(penalized), theta, *self._args))
 
 
 # ----- the general form (reference) ---------------------------------------------------------

@@ -14,6 +14,7 @@ import warnings
 import cma
 import numpy as np
 
+from pmirl._threads import single_threaded_blas
 from pmirl.fitting.result import FitResult
 from pmirl.objective import Objective
 
@@ -41,6 +42,7 @@ def _cma_options(random_state, verbose, max_evaluations, tolfun, popsize) -> dic
     return options
 
 
+@single_threaded_blas
 def fit_cmaes(
     objective: Objective,
     x0: np.ndarray | None = None,

@@ -31,6 +31,7 @@ from scipy.optimize import minimize
 from scipy.stats import chi2, norm
 
 from pmirl._jax import jax, jnp
+from pmirl._threads import single_threaded_blas
 from pmirl.model import ModularModel
 from pmirl.objective import Objective
 
@@ -286,6 +287,7 @@ def _crossing(x0: float, y0: float, x1: float, y1: float, level: float) -> float
     return x0 + (level - y0) * (x1 - x0) / (y1 - y0)
 
 
+@single_threaded_blas
 def profile_likelihood(
     objective: Objective,
     theta: np.ndarray,

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from pmirl.data.trial import Trial
+from pmirl.fitting.pool import thread_map, thread_safe
 from pmirl.metrics import angular_difference_deg
 from pmirl.model import ModularModel
 from pmirl.navigation.agents import RandomAgent, ReflexAgent
@@ -333,8 +334,25 @@ def _optimizer_check(data, model, settings: EvalSettings, seed: int, result) -> 
 _FOLD_FIT_KEYS = ("normalized_rewards", "discounts", "radii", "eta", "log_likelihood", "converged")
 
 
-def _fold(data, f: int, folds, variants, settings: EvalSettings, seed: int, advance):
-    """Fit every model variant on the other folds' trials and score fold ``f``."""
+def _fold_fits(data, folds, variants, settings: EvalSettings, seeds, advance) -> dict:
+    """Every variant's fit on every fold's training trials: ``{(fold, variant): FitResult}``.
+
+    The fits are independent (fold ``f`` is seeded ``seeds[3 + f]``), so they run on the cores
+    (:func:`pmirl.fitting.pool.thread_map`, L-BFGS only); the results do not depend on it.
+    """
+    pairs = [(f, name) for f in range(settings.folds) for name in variants]
+
+    def one(pair):
+        f, name = pair
+        fit_settings = settings.fit_settings(seeds[3 + f], cv=True)
+        return fit_decisions(data, variants[name], fit_settings, weights=(folds != f) * 1.0)
+
+    threads = None if thread_safe(settings.cv_method) else 1
+    return dict(zip(pairs, thread_map(one, pairs, threads, done=advance), strict=True))
+
+
+def _fold(data, f: int, folds, variants, fitted: dict):
+    """Score fold ``f`` by every model variant fitted on the other folds' trials."""
     train = folds != f
     test_index = np.flatnonzero(~train)
     test = data.subset(test_index)
@@ -348,12 +366,9 @@ def _fold(data, f: int, folds, variants, settings: EvalSettings, seed: int, adva
     }
     scores_of = {}
     for name, variant in variants.items():
-        fitted = fit_decisions(
-            data, variant, settings.fit_settings(seed, cv=True), weights=train.astype(float)
-        )
-        advance()
-        scores_of[name] = _modular_scores(variant, fitted.params, test)
-        summary = fitted.to_dict()
+        result = fitted[f, name]
+        scores_of[name] = _modular_scores(variant, result.params, test)
+        summary = result.to_dict()
         info["fits"][name] = {k: summary[k] for k in _FOLD_FIT_KEYS}
         info["fits"][name]["test_log_likelihood"] = float(scores_of[name]["log_likelihood"].sum())
     return info, scores_of, test, data.subset(np.flatnonzero(train))
@@ -366,13 +381,12 @@ def _cross_validate(data, model, settings: EvalSettings, seeds, advance, out, ag
     variants = {"full": model}
     if settings.importance:
         variants.update({f"without {m}": without_module(model, m) for m in model.module_names})
+    fitted = _fold_fits(data, folds, variants, settings, seeds, advance)
     parts: dict[str, list] = {name: [] for name in agents}
     variant_ll = {name: 0.0 for name in variants}
     fold_info = []
     for f in range(settings.folds):
-        info, scores_of, test, train_data = _fold(
-            data, f, folds, variants, settings, seeds[3 + f], advance
-        )
+        info, scores_of, test, train_data = _fold(data, f, folds, variants, fitted)
         for name, scores in scores_of.items():
             variant_ll[name] += float(scores["log_likelihood"].sum())
         parts["modular"].append(scores_of["full"])

@@ -1,0 +1,86 @@
+"""Independent L-BFGS fits on the machine's cores, in threads of one process.
+
+A study's cross-validation makes dozens of small, independent fits of a few compiled objectives
+(folds x module ablations). Threads suit them: the compiled objective (XLA) runs without
+Python's global lock, the threads share the process's compiled functions (no compilation per
+worker, unlike worker processes), and each fit is deterministic, so the results are the same
+bit for bit whatever the number of threads or their order (tested).
+
+Not for CMA-ES: pycma draws from NumPy's *global* random generator, which threads would share
+(:func:`thread_safe`).
+
+BLAS is held at one thread for the whole pool (:func:`pmirl._threads.single_threaded_blas`):
+``threadpoolctl`` limits are process-wide, and one fit restoring them while another runs made
+L-BFGS-B's inner loop 300 times slower (measured).
+
+The number of threads: ``PMIRL_THREADS`` (an integer; 1: one fit after another in the calling
+thread), else the cores this process may use.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+from pmirl._threads import single_threaded_blas
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+THREADS_ENV = "PMIRL_THREADS"
+"""Environment variable: threads for independent fits (1: serial)."""
+
+
+def default_threads(environ=os.environ) -> int:
+    """``PMIRL_THREADS`` if set, else the number of cores this process may run on."""
+    value = environ.get(THREADS_ENV)
+    if value is not None and value.strip():
+        try:
+            threads = int(value)
+        except ValueError:
+            raise ValueError(f"{THREADS_ENV} must be a whole number >= 1, got {value!r}") from None
+        if threads < 1:
+            raise ValueError(f"{THREADS_ENV} must be a whole number >= 1, got {value!r}")
+        return threads
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def thread_safe(method: str) -> bool:
+    """Whether fits by ``method`` may run in threads (L-BFGS yes; CMA-ES no: global RNG)."""
+    return method == "lbfgs"
+
+
+@single_threaded_blas
+def thread_map(
+    fn: Callable[[T], R],
+    items: Iterable[T],
+    threads: int | None = None,
+    done: Callable[[], None] | None = None,
+) -> list[R]:
+    """``[fn(item) for item in items]`` on ``threads`` threads (default :func:`default_threads`).
+
+    Results are in the items' order; ``done`` (a progress callback) is called once per result,
+    from the calling thread. An exception in ``fn`` is raised here, after the pool stopped.
+    """
+    items: Sequence[T] = list(items)
+    threads = default_threads() if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
+    done = done or (lambda: None)
+    if threads == 1 or len(items) < 2:
+        out = []
+        for item in items:
+            out.append(fn(item))
+            done()
+        return out
+    with ThreadPoolExecutor(max_workers=min(threads, len(items))) as pool:
+        out = []
+        for result in pool.map(fn, items):
+            out.append(result)
+            done()
+        return out
