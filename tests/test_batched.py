@@ -6,7 +6,7 @@ from test_fit import MODULES, simulated
 
 from pmirl.arbitration import Rule
 from pmirl.fitting import fit_lbfgs
-from pmirl.fitting.batched import batch_objectives, fit_all, fit_batched, fit_many
+from pmirl.fitting.batched import batch_objectives, fit_all, fit_batched
 from pmirl.model import ModularModel
 from pmirl.modules import Module
 from pmirl.objective import Objective
@@ -51,10 +51,10 @@ def test_batched_reaches_bounds_and_zero_rewards(data):
     assert (batched[2].normalized_rewards == 0).any()
 
 
-def test_fit_many_and_errors(data):
+def test_fit_batched_data_sets_of_several_sizes_and_errors(data):
     model = ModularModel(MODULES, estimate_eta=True, eta_max=50.0)
     part = data[1].subset(np.arange(300))
-    results = fit_many(model, [data[0], part, data[2]], n_starts=3)
+    results = fit_batched(batch_objectives(model, [data[0], part, data[2]]), n_starts=3)
     single = fit_lbfgs(Objective(model, part), n_starts=3)
     assert results[1].log_likelihood == pytest.approx(single.log_likelihood, abs=1e-4)
     other = ModularModel(MODULES[:2], estimate_eta=True)

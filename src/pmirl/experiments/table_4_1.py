@@ -58,6 +58,7 @@ from pmirl import report as _common
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.fitting import METHODS, fit
 from pmirl.fitting.intervals import profile_intervals
+from pmirl.fitting.pool import thread_map, thread_safe
 from pmirl.gridworld.equivalence import policy_equivalent_set
 from pmirl.gridworld.layout import (
     TIE_RULES,
@@ -423,12 +424,17 @@ def _markdown(config: Config, rows: list[dict], wall: float) -> str:
 
 
 def _task_records(config: Config, models, task, t: int, layouts, seeds, advance) -> dict:
-    """Every layout's fits of one task in each setting, and its policy-equivalent set."""
+    """Every layout's fits of one task in each setting, and its policy-equivalent set.
+
+    The fits are independent and seeded per layout, so they run on the cores
+    (:func:`pmirl.fitting.pool.thread_map`); the records do not depend on it.
+    """
     layout_seeds, fit_seeds = seeds
     truth_model = models["truth"]
     m = config.n_modules
     out: dict[str, list] = {"equivalent": [], **{s: [] for s in config.settings}}
     theta_true = truth_model.pack(task[:m], task[m:])
+    jobs = []
     for i, layout in enumerate(layouts):
         features = grid_features(layout)
         q_true = truth_model.q_values(theta_true, features)
@@ -440,18 +446,27 @@ def _task_records(config: Config, models, task, t: int, layouts, seeds, advance)
             out["equivalent"].append(
                 policy_equivalent_set(truth_model, features, q_true, n_grid=config.equivalence_grid)
             )
-        for setting in config.settings:
-            profile = config.intervals == "profile" and detailed
-            rec = _fit_one(
-                config, models[setting], demos, q_true, features, fit_seeds[i], task, profile
-            )
-            rec["layout"] = {
-                "seed": layout_seeds[i],
-                "objects": [c.tolist() for c in layout.objects],
-            }
-            rec["n_decisions"] = len(demos)
-            out[setting].append(rec)
-            advance(description=f"Table 4.1: task {t + 1}, layout {i + 1}, {setting}")
+        profile = config.intervals == "profile" and detailed
+        jobs += [(i, s, demos, q_true, features, profile) for s in config.settings]
+
+    def one(job):
+        i, setting, demos, q_true, features, profile = job
+        rec = _fit_one(
+            config, models[setting], demos, q_true, features, fit_seeds[i], task, profile
+        )
+        rec["layout"] = {
+            "seed": layout_seeds[i],
+            "objects": [c.tolist() for c in layouts[i].objects],
+        }
+        rec["n_decisions"] = len(demos)
+        return rec
+
+    def done():
+        advance(description=f"Table 4.1: task {t + 1}")
+
+    threads = None if thread_safe(config.method, config.restarts) else 1
+    for job, rec in zip(jobs, thread_map(one, jobs, threads, done=done), strict=True):
+        out[job[1]].append(rec)
     return out
 
 

@@ -251,7 +251,10 @@ def batch_objectives(
     likelihood: str = "honest",
     dtype: str = "float64",
 ) -> list[Objective]:
-    """Objectives of one model on several data sets, padded to one shape (one compilation)."""
+    """Objectives of one model on several data sets, padded to one shape (one compilation).
+
+    ``fit_batched(batch_objectives(model, demos, ...), **options)`` fits them all at once.
+    """
     demos = list(demos)
     weights = [None] * len(demos) if weights is None else list(weights)
     l1s = [float(l1)] * len(demos) if np.isscalar(l1) else [float(v) for v in l1]
@@ -264,20 +267,6 @@ def batch_objectives(
         Objective(model, d, l1=lam, weights=w, pad_to=size, likelihood=likelihood, dtype=dtype)
         for d, w, lam in zip(demos, weights, l1s, strict=True)
     ]
-
-
-def fit_many(
-    model: ModularModel,
-    demos: Sequence[Demonstrations],
-    weights: Sequence[np.ndarray | None] | None = None,
-    l1: float | Sequence[float] = 0.0,
-    likelihood: str = "honest",
-    dtype: str = "float64",
-    **options,
-) -> list[FitResult]:
-    """Fit ``model`` to every data set at once (:func:`batch_objectives`, :func:`fit_batched`)."""
-    objectives = batch_objectives(model, demos, weights, l1, likelihood, dtype)
-    return fit_batched(objectives, **options)
 
 
 BATCHED_OPTIONS = ("n_starts", "max_iterations", "tol")

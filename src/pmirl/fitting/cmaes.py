@@ -14,7 +14,6 @@ import warnings
 import cma
 import numpy as np
 
-from pmirl._threads import single_threaded_blas
 from pmirl.fitting.result import FitResult
 from pmirl.objective import Objective
 
@@ -25,11 +24,19 @@ def _unit_maps(bounds: np.ndarray):
     return (lambda u: lo + np.clip(u, 0.0, 1.0) * span), (lambda x: (x - lo) / span)
 
 
-def _cma_options(random_state, verbose, max_evaluations, tolfun, popsize) -> dict:
-    """pycma's options: the unit cube, seeded, silent, no files on disk."""
+def _cma_options(random_state, verbose, max_evaluations, tolfun, popsize, restarts=0) -> dict:
+    """pycma's options: the unit cube, seeded, silent, no files on disk.
+
+    Without restarts the normal draws come from a generator of the fit's own,
+    ``RandomState(seed).randn``, the very stream ``np.random.seed(seed)`` gives NumPy's global
+    generator (pycma's default), so the fit is the same and fits may run in threads
+    (:mod:`pmirl.fitting.pool`). With restarts pycma seeds the global generator again for each
+    restart, so it keeps its default there.
+    """
+    seed = int(random_state) + 1  # pycma treats seed 0 as "from the clock"
     options = {
         "bounds": [0.0, 1.0],
-        "seed": int(random_state) + 1,  # pycma treats seed 0 as "from the clock"
+        "seed": seed,
         "verbose": 1 if verbose else -9,
         "verb_log": 0,
         "verb_disp": 100 if verbose else 0,
@@ -39,10 +46,12 @@ def _cma_options(random_state, verbose, max_evaluations, tolfun, popsize) -> dic
     }
     if popsize:
         options["popsize"] = int(popsize)
+    if not restarts:
+        options["randn"] = np.random.RandomState(seed).randn
+        options["seed"] = np.nan  # pycma: leave the global generator alone
     return options
 
 
-@single_threaded_blas
 def fit_cmaes(
     objective: Objective,
     x0: np.ndarray | None = None,
@@ -89,7 +98,7 @@ def fit_cmaes(
             best["f"], best["u"] = float(cost[i]), us[i].copy()
         return cost.tolist()
 
-    options = _cma_options(random_state, verbose, max_evaluations, tolfun, popsize)
+    options = _cma_options(random_state, verbose, max_evaluations, tolfun, popsize, restarts)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # pycma's "flat fitness" chatter; recorded in message
         es = cma.fmin2(

@@ -11,7 +11,6 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from pmirl._threads import single_threaded_blas
 from pmirl.fitting.result import FitResult
 from pmirl.model import ModularModel
 from pmirl.objective import Objective
@@ -79,7 +78,6 @@ def _run_unit_cube(objective: Objective, x0: np.ndarray, max_iterations: int, to
     return res
 
 
-@single_threaded_blas
 def fit_lbfgs(
     objective: Objective,
     x0: np.ndarray | None = None,

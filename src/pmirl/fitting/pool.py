@@ -6,8 +6,8 @@ Python's global lock, the threads share the process's compiled functions (no com
 worker, unlike worker processes), and each fit is deterministic, so the results are the same
 bit for bit whatever the number of threads or their order (tested).
 
-Not for CMA-ES: pycma draws from NumPy's *global* random generator, which threads would share
-(:func:`thread_safe`).
+Not for CMA-ES with restarts: pycma then draws from NumPy's *global* random generator, which
+threads would share (:func:`thread_safe`).
 
 BLAS is held at one thread for the whole pool (:func:`pmirl._threads.single_threaded_blas`):
 ``threadpoolctl`` limits are process-wide, and one fit restoring them while another runs made
@@ -50,9 +50,11 @@ def default_threads(environ=os.environ) -> int:
         return os.cpu_count() or 1
 
 
-def thread_safe(method: str) -> bool:
-    """Whether fits by ``method`` may run in threads (L-BFGS yes; CMA-ES no: global RNG)."""
-    return method == "lbfgs"
+def thread_safe(method: str, restarts: int = 0) -> bool:
+    """Whether fits by ``method`` may run in threads: L-BFGS, and CMA-ES without restarts (its
+    draws then come from a generator of the fit's own, :func:`pmirl.fitting.cmaes.fit_cmaes`;
+    with restarts pycma reseeds NumPy's global generator, which threads would share)."""
+    return method == "lbfgs" or (method == "cmaes" and not restarts)
 
 
 @single_threaded_blas
