@@ -347,8 +347,15 @@ def _fold_fits(data, folds, variants, settings: EvalSettings, seeds, advance) ->
         fit_settings = settings.fit_settings(seeds[3 + f], cv=True)
         return fit_decisions(data, variants[name], fit_settings, weights=(folds != f) * 1.0)
 
-    threads = None if thread_safe(settings.cv_method) else 1
-    return dict(zip(pairs, thread_map(one, pairs, threads, done=advance), strict=True))
+    return dict(zip(pairs, thread_map(one, pairs, _threads(settings), done=advance), strict=True))
+
+
+def _threads(settings: EvalSettings) -> int | None:
+    """Threads for independent fits of these settings: the cores (None), or 1 where a fit
+    may not share the process with another (CMA-ES with restarts, :mod:`pmirl.fitting.pool`)."""
+    fits = (settings.fit_settings(0), settings.fit_settings(0, cv=True))
+    safe = all(thread_safe(f.method, f.optimizer_options.get("restarts", 0)) for f in fits)
+    return None if safe else 1
 
 
 def _fold(data, f: int, folds, variants, fitted: dict):
@@ -504,8 +511,10 @@ def evaluate_study(
         results = {str(t): result for t, result in done.items()}
     else:
         with progress_bar(total, "evaluating", enabled=progress) as advance:
-            for t, unit in units.items():
-                results[str(t)] = _evaluate_task(unit, 0, advance)
+            done = thread_map(
+                lambda unit: _evaluate_task(unit, 0, advance), units.values(), _threads(settings)
+            )
+        results = {str(t): result for t, result in zip(units, done, strict=True)}
     out = {
         "settings": {
             **settings.to_dict(),
