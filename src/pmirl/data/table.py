@@ -15,6 +15,9 @@ t                     number     sample index or time, strictly increasing in a 
 x, y                  number     agent position (metres); ``y`` is the vr-walking ``z``
 heading               number     optional: heading in degrees, compass yaw
                                  (0 = +y, 90 = +x), i.e. ``atan2(dx, dy)``
+group                 text       optional: the subject's group (patients / controls,
+                                 an instruction set); constant within a trial, read
+                                 into ``Trial.meta["group"]`` (empty = no group)
 ====================  =========  ====================================================
 
 **objects** (one row per object):
@@ -218,6 +221,36 @@ def _texts(frame: pd.DataFrame, column: str, where: Where) -> np.ndarray:
     return np.asarray([text(v) for v in values], dtype=object)
 
 
+def _optional_texts(frame: pd.DataFrame, column: str, where: Where) -> np.ndarray | None:
+    """An optional text column (None where a cell is empty), or None without the column."""
+    if column not in frame.columns:
+        return None
+    missing = _missing(frame[column])
+    out = np.full(frame.shape[0], None, dtype=object)
+    if (~missing).any():
+        out[~missing] = _texts(frame.loc[~missing], column, where)
+    return out
+
+
+def _trial_group(values: np.ndarray | None, rows: np.ndarray, where: Where, name: str):
+    """The one group of a trial's rows (None if none given); an error if it changes."""
+    if values is None:
+        return None
+    mine = values[rows]
+    given = [v for v in mine if v is not None]
+    if not given:
+        return None
+    first = given[0]
+    for row, value in zip(rows, mine, strict=True):
+        if value != first:
+            shown = "empty" if value is None else repr(value)
+            raise ValueError(
+                f"{where(int(row))}: group {shown} differs from {first!r} earlier in {name} "
+                "(a trial belongs to one group)"
+            )
+    return first
+
+
 def _require(frame: pd.DataFrame, columns: Iterable[str], path: str | Path) -> None:
     absent = [c for c in columns if c not in frame.columns]
     if absent:
@@ -272,6 +305,7 @@ def _sample_groups(
     heading = None
     if "heading" in frame.columns:
         heading = _numbers(frame, "heading", where, required=False)
+    group_of_row = _optional_texts(frame, "group", where)
     every = {(s, int(n)) for s, n in zip(subject, trial, strict=True)}
     keep = _selected(subject, task, subjects, tasks)
     groups: dict[tuple[str, int], dict] = {}
@@ -305,7 +339,13 @@ def _sample_groups(
                     f"subject {subj} trial {number}"
                 )
             group_heading = None if missing.all() else heading[rows]
-        group.update(task=int(task[rows[0]]), t=t[rows], position=xy[rows], heading=group_heading)
+        group.update(
+            task=int(task[rows[0]]),
+            t=t[rows],
+            position=xy[rows],
+            heading=group_heading,
+            group=_trial_group(group_of_row, rows, where, f"subject {subj} trial {number}"),
+        )
     return groups, every, int(frame.shape[0])
 
 
@@ -451,6 +491,9 @@ def read_table(
                 path, flipped = path[::-1].copy(), True
         reversed_ += flipped
         empty = np.zeros((0, 2))
+        meta = {"format": "table", "objects_file": str(objects_path), "path_reversed": flipped}
+        if group["group"] is not None:
+            meta["group"] = group["group"]
         trial = Trial(
             subject=subject,
             trial=number,
@@ -467,7 +510,7 @@ def read_table(
             target_radius=group.get("target_radius"),
             obstacle_radius=group.get("obstacle_radius"),
             source=str(samples_path),
-            meta={"format": "table", "objects_file": str(objects_path), "path_reversed": flipped},
+            meta=meta,
         )
         trials.append(trial)
     trials.sort(key=trial_sort_key)
@@ -540,6 +583,7 @@ def trials_to_frames(trials: Iterable[Trial]) -> tuple[pd.DataFrame, pd.DataFram
     if len(set(keys)) != len(keys):
         raise ValueError("two trials with the same subject and trial number")
     with_heading = any(tr.heading_deg is not None for tr in trials)
+    with_group = any(tr.meta.get("group") is not None for tr in trials)
     with_radius = any(
         tr.target_radius is not None or tr.obstacle_radius is not None for tr in trials
     )
@@ -555,6 +599,8 @@ def trials_to_frames(trials: Iterable[Trial]) -> tuple[pd.DataFrame, pd.DataFram
         }
         if with_heading:
             block["heading"] = tr.heading_deg if tr.heading_deg is not None else np.full(n, np.nan)
+        if with_group:
+            block["group"] = [tr.meta.get("group")] * n
         samples.append(pd.DataFrame(block))
         after_last = tr.t[-1] + 1.0
         for label, xy, removed, radius in (
