@@ -37,24 +37,42 @@ def worker(args) -> None:
         numpyro.set_host_device_count(args.chains)
     import warnings
 
+    import numpy as np
+
     from pmirl.navigation.fit import navigation_model
     from pmirl.population.infer import Sampler, infer
 
     data = _data(args.data, args.task)
-    sampler = Sampler(args.chains, args.warmup, args.draws, args.seed, args.worker)
+    sampler = Sampler(
+        args.chains,
+        args.warmup,
+        args.draws,
+        args.seed,
+        args.worker,
+        target_accept=args.target_accept,
+        max_tree_depth=args.max_tree_depth,
+        init=args.init,
+        dtype=args.dtype,
+    )
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         post = infer(data, navigation_model(), sampler=sampler, warn=False)
     wall = time.perf_counter() - start
     d = post.diagnostics
+    stats = post.idata.sample_stats
     print(
         json.dumps(
             {
                 "method": args.worker,
                 "wall_s": wall,
                 "sampling_s": post.wall_time_s,
-                "steps": float(post.idata.sample_stats["n_steps"].mean()),
+                "steps": float(stats["n_steps"].mean()),
+                "depth_max_share": float(
+                    (stats["n_steps"].values >= 2**args.max_tree_depth - 1).mean()
+                ),
+                "step_size": float(np.median(stats["step_size"].values[:, -1])),
+                "accept": float(stats["acceptance_rate"].mean()),
                 "ess_bulk_min": d["ess_bulk_min"],
                 "r_hat_max": d["r_hat_max"],
                 "divergences": d["divergences"],
@@ -75,7 +93,7 @@ def reference(args) -> dict:
     model = navigation_model()
     theta = model.pack([0.3, -0.2, 0.5], [0.3, 0.2, 0.6], eta=50.0)
     thetas = jnp.asarray(np.tile(theta, (data.n_subjects, 1)))
-    spec, stacked = subject_objectives(model, data)
+    spec, stacked = subject_objectives(model, data, dtype=args.dtype)
     grad = jax.jit(jax.grad(lambda t, s: total_log_likelihood(spec, t, s)))
     grad(thetas, stacked).block_until_ready()
     n = 200
@@ -97,40 +115,54 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--methods", default="vectorized,parallel")
+    parser.add_argument("--init", default="laplace")
+    parser.add_argument("--dtype", default="float32")
+    parser.add_argument("--target-accept", type=float, default=0.9)
+    parser.add_argument("--max-tree-depth", type=int, default=8)
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         worker(args)
         return
+    load_start = os.getloadavg()
     ref = reference(args)
     print(
         f"task {args.task}: {ref['n']} decisions; {args.chains} chains x "
-        f"({args.warmup} warm-up + {args.draws} draws); {os.cpu_count()} CPUs",
+        f"({args.warmup} warm-up + {args.draws} draws); {os.cpu_count()} CPUs; init "
+        f"{args.init}, {args.dtype}, target accept {args.target_accept}, max tree depth "
+        f"{args.max_tree_depth}",
         file=sys.stderr,
     )
     rows = []
     for method in args.methods.split(","):
         cmd = [sys.executable, __file__, "--worker", method] + [
             f"--{k}={getattr(args, k)}"
-            for k in ("data", "task", "chains", "warmup", "draws", "seed")
-        ]
+            for k in ("data", "task", "chains", "warmup", "draws", "seed", "init", "dtype")
+        ] + [f"--target-accept={args.target_accept}", f"--max-tree-depth={args.max_tree_depth}"]
         out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
         rows.append(json.loads(out.strip().splitlines()[-1]))
     print(
-        "| chain method | wall s | sampling s | steps/draw | ESS bulk min | ESS/s | R-hat max "
-        "| divergences |"
+        "| chain method | wall s | sampling s | steps/draw | at max depth | step size | accept "
+        "| ESS bulk min | ESS/s | R-hat max | divergences |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(
             f"| {r['method']} | {r['wall_s']:.0f} | {r['sampling_s']:.0f} | {r['steps']:.0f} | "
+            f"{100 * r['depth_max_share']:.0f}% | {r['step_size']:.3f} | {r['accept']:.2f} | "
             f"{r['ess_bulk_min']:.0f} | {r['ess_bulk_min'] / r['wall_s']:.2f} | "
             f"{r['r_hat_max']:.3f} | {r['divergences']} |"
         )
+    load_end = os.getloadavg()
     print(
         f"\nreference (same run): one gradient of the population log likelihood "
-        f"{ref['grad_ms']:.2f} ms; pooled ML fit (L-BFGS, 4 starts) {ref['ml_fit_s']:.1f} s"
+        f"{ref['grad_ms']:.2f} ms; pooled ML fit (L-BFGS, 4 starts) {ref['ml_fit_s']:.1f} s; "
+        f"load average (1, 5, 15 min) at start {_load(load_start)}, at end {_load(load_end)}"
     )
+
+
+def _load(values) -> str:
+    return ", ".join(f"{v:.1f}" for v in values)
 
 
 if __name__ == "__main__":

@@ -87,3 +87,29 @@ def test_independent_variant_has_no_population(small_population):
     with pytest.raises(ValueError, match="no population"):
         tables.population_table(post.idata)
     assert "population" not in tables.summary(post.idata, post.diagnostics)
+
+
+@pytest.mark.slow
+def test_a_pooled_rule_model_carries_the_rule_parameters(small_population):
+    import dataclasses
+
+    from pmirl.arbitration import Rule
+    from pmirl.objective import Objective
+
+    data, model, _ = small_population
+    ruled = dataclasses.replace(model, rule=Rule("schedule"))
+    sampler = Sampler(chains=2, warmup=60, draws=40, seed=2)
+    post = infer(data, ruled, variant="pooled", sampler=sampler, warn=False)
+    theta = post.idata.posterior["subject_theta"]
+    assert list(theta["parameter"].values[-3:]) == [
+        "schedule.temperature",
+        "obstacle.urgency",
+        "path.urgency",
+    ]
+    draw = theta.values[1, 5]
+    ll = post.idata.log_likelihood["actions"].values[1, 5]
+    direct = sum(
+        Objective(ruled, data.demos.subset(data.subject_index == s)).log_likelihood(draw[s])
+        for s in range(data.n_subjects)
+    )
+    np.testing.assert_allclose(ll.sum(), direct, rtol=1e-9)

@@ -45,3 +45,35 @@ def test_draws_are_evaluated_in_batches_unchanged(small_population):
     assert out.shape == (1, 5, data.n_trials)
     one = np.asarray(trial_log_likelihood(model, jnp.asarray(draws[0, 3]), arrays, data.n_trials))
     np.testing.assert_allclose(out[0, 3], one, rtol=1e-12)
+
+
+def _rule_model(model, rule):
+    import dataclasses
+
+    from pmirl.arbitration import Rule
+
+    return dataclasses.replace(model, rule=Rule(rule))
+
+
+def test_rule_models_match_the_objective_per_trial_and_in_total(small_population):
+    data, model, thetas = small_population
+    for rule in ("schedule", "state-weights"):
+        ruled = _rule_model(model, rule)
+        extra = ruled.rule.defaults(ruled.module_names)
+        bounds = ruled.bounds[len(thetas[0]) :]
+        extra = np.clip(extra + 0.3 * np.arange(1, extra.size + 1), bounds[:, 0], bounds[:, 1])
+        th = np.concatenate([thetas, np.tile(extra, (data.n_subjects, 1))], axis=1)
+        arrays = prepare(ruled, data)
+        ll = np.asarray(decision_log_likelihood(ruled, jnp.asarray(th), arrays))
+        spec, stacked = subject_objectives(ruled, data)
+        for s in range(data.n_subjects):
+            mask = data.subject_index == s
+            expected = Objective(ruled, data.demos.subset(mask)).log_likelihood(th[s])
+            np.testing.assert_allclose(ll[mask].sum(), expected, rtol=1e-10)
+        total = float(total_log_likelihood(spec, jnp.asarray(th), stacked))
+        np.testing.assert_allclose(total, ll.sum(), rtol=1e-10)
+        # the rule changes the likelihood (the sum model's value differs)
+        plain = np.asarray(
+            decision_log_likelihood(model, jnp.asarray(thetas), prepare(model, data))
+        )
+        assert abs(plain.sum() - ll.sum()) > 1e-3

@@ -61,6 +61,7 @@ from pmirl.navigation.recovery import (
 )
 from pmirl.navigation.simulate import DEFAULT_ETA, THESIS_PARAMETERS, simulate_study, write_study
 from pmirl.parallel import map_units
+from pmirl.population.demo_fit import demo_lines, demo_posterior
 from pmirl.report import cells, fmt, markdown_table, spawn_seeds, to_jsonable, write_json
 from pmirl.report import progress as progress_bar
 from pmirl.thesis import TASK_NAMES
@@ -553,6 +554,12 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
         timings["fit_and_evaluate"] = time.perf_counter() - tick
         figures, figure_times = _figures(settings, fields, trials, fits, out, advance)
         timings.update(figure_times)
+        advance(0, description="hierarchical Bayesian fit")
+        tick = time.perf_counter()
+        hierarchical = demo_posterior(
+            trials, truth, list(folds), out, settings["quick"], settings["seed"]
+        )
+        timings["hierarchical"] = time.perf_counter() - tick
         advance(0, description="writing the report")
         reference, label = _reference(truth, list(folds))
         rows = recovery_rows(fits, reference)
@@ -575,6 +582,7 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
                 "folds": folds,
             },
             "figures": figures,
+            "hierarchical": hierarchical,
             "timings_s": timings,
             "wall_time_s": timings["total"],
         }
@@ -775,5 +783,6 @@ def report_markdown(result: dict, fits: dict[int, TaskFit], out: Path) -> str:
     lines += _recovery_section(result, fits)
     lines += _agents_section(result)
     lines += _figures_section(result, out)
+    lines += demo_lines(result.get("hierarchical"), lambda path: _rel(path, out))
     lines += _files_section(result, out)
     return "\n".join(lines) + "\n"

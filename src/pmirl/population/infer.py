@@ -39,8 +39,10 @@ from pmirl.population.pointwise import (
     subject_objectives,
     trial_log_likelihood_draws,
 )
+from pmirl.population.warmstart import warm_start
 
 CHAIN_METHODS = ("vectorized", "parallel", "sequential")
+INITS = ("laplace", "uniform")
 RHAT_MAX = 1.01
 ESS_MIN = 400
 SAMPLED = ("mu", "tau", "z", "x_c", "x")
@@ -66,6 +68,11 @@ class Sampler:
         max_tree_depth: NUTS maximum tree depth.
         dense_mass: adapt a dense mass matrix (the reward-discount and scale correlations
             within a subject are strong; docs/population.md) instead of a diagonal one.
+        init: ``"laplace"`` (default: chains start dispersed around the subjects' modes, with
+            the mass matrix of that Laplace approximation; :mod:`pmirl.population.warmstart`)
+            or ``"uniform"`` (NumPyro's ``init_to_uniform(radius=1)``, identity mass matrix).
+        dtype: the features' type in the likelihood (``"float32"``, default: the decays in
+            float32, Q and all sums float64; ``"float64"``).
     """
 
     chains: int = 4
@@ -76,6 +83,8 @@ class Sampler:
     target_accept: float = 0.9
     max_tree_depth: int = 8
     dense_mass: bool = True
+    init: str = "laplace"
+    dtype: str = "float32"
 
     def __post_init__(self) -> None:
         if self.chains < 1 or self.warmup < 1 or self.draws < 1:
@@ -87,6 +96,8 @@ class Sampler:
             raise ValueError(
                 f"chain_method must be one of {CHAIN_METHODS}, got {self.chain_method!r}"
             )
+        if self.init not in INITS:
+            raise ValueError(f"init must be one of {INITS}, got {self.init!r}")
         if not 0 < self.target_accept < 1:
             raise ValueError(f"target_accept must lie in (0, 1), got {self.target_accept}")
 
@@ -129,12 +140,14 @@ def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
     """Run NUTS on ``pm``; return samples and extra fields grouped by chain."""
     from numpyro.infer import MCMC, NUTS, init_to_uniform
 
+    start, mass = _start(pm, stacked, sampler)
     kernel = NUTS(
         pm,
         target_accept_prob=sampler.target_accept,
         max_tree_depth=sampler.max_tree_depth,
         dense_mass=sampler.dense_mass,
         init_strategy=init_to_uniform(radius=1.0),
+        inverse_mass_matrix=mass,
     )
     mcmc = MCMC(
         kernel,
@@ -149,11 +162,26 @@ def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
     mcmc.run(
         jax.random.PRNGKey(sampler.seed),
         stacked,
-        extra_fields=("diverging", "energy", "num_steps", "adapt_state.step_size"),
+        init_params=start,
+        extra_fields=("diverging", "energy", "num_steps", "adapt_state.step_size", "accept_prob"),
     )
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     extra = {k: np.asarray(v) for k, v in mcmc.get_extra_fields(group_by_chain=True).items()}
     return samples, extra
+
+
+def _start(pm: PopulationModel, stacked, sampler: Sampler):
+    """Initial points (chain axis only for several chains) and inverse mass matrix, or Nones."""
+    if sampler.init == "uniform":
+        return None, None
+    ws = warm_start(pm, stacked, sampler.chains, sampler.seed)
+    params = ws.params
+    if sampler.chains == 1:
+        params = {k: v[0] for k, v in params.items()}
+    mass = ws.inverse_mass_matrix
+    if not sampler.dense_mass:
+        mass = {k: jnp.diag(v) for k, v in mass.items()}
+    return params, mass
 
 
 def module_arrays(model: ModularModel, thetas: np.ndarray) -> dict[str, np.ndarray]:
@@ -228,6 +256,7 @@ def to_inference_data(
         "n_steps": extra["num_steps"],
         "tree_depth": np.floor(np.log2(np.maximum(extra["num_steps"], 1))).astype(int),
         "step_size": extra["adapt_state.step_size"],
+        "acceptance_rate": extra["accept_prob"],
     }
     mask = pm.centred_mask()
     names = np.asarray(model.parameter_names)
@@ -344,7 +373,7 @@ def infer(
     """
     sampler = sampler or Sampler()
     par = Parameterisation(model, priors or Priors())
-    spec, stacked = subject_objectives(model, data, weights)
+    spec, stacked = subject_objectives(model, data, weights, dtype=sampler.dtype)
     pm = PopulationModel(
         par, variant, data.n_subjects, tuple(data.group_of_subject.tolist()), centring, spec
     )

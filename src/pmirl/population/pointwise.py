@@ -6,9 +6,11 @@
 subjects. The pointwise functions below serve the per-trial log likelihood of model comparison.
 
 Built from the objective's public pieces, not a second implementation: each subject's ``theta``
-is unpacked by :meth:`pmirl.model.ModularModel.unpack`, the global Q of each decision is
-:func:`pmirl.model.q_from_arrays` (thesis eq. 2.1, 2.2) with the parameters of the decision's
-subject, and the log probability of the chosen action is
+is unpacked by :meth:`pmirl.model.ModularModel.unpack` (and
+:meth:`~pmirl.model.ModularModel.rule_parameters`), the global Q of each decision is
+:func:`pmirl.model.q_with_rule` (thesis eq. 2.1, 2.2; the model's combination rule of
+:mod:`pmirl.arbitration`, the sum by default) with the parameters of the decision's subject,
+and the log probability of the chosen action is
 :func:`pmirl.objective.softmax_log_likelihood` (eq. 2.3, 2.5). Everything is a pure JAX function
 of ``thetas [S, D]``: jit-able, differentiable (NUTS) and vmap-able over posterior draws.
 """
@@ -20,20 +22,28 @@ from typing import NamedTuple
 import numpy as np
 
 from pmirl._jax import jax, jnp
-from pmirl.model import ModularModel, q_from_arrays
+from pmirl.model import ModularModel, q_with_rule
 from pmirl.objective import Objective, padded_size, pure_objective, softmax_log_likelihood
 from pmirl.population.data import PopulationData
 
 
 class SubjectObjectives(NamedTuple):
-    """Per-subject objective data stacked on a leading subject axis (jit arguments)."""
+    """Per-subject objective data stacked on a leading subject axis (jit arguments).
 
-    distance: jnp.ndarray  # [S, C, K, A, B]
-    weights: jnp.ndarray  # [S, C, B]
+    ``distance`` is the objective's data layout: ``[S, C, K, A, B]`` for the sum rule, the tuple
+    ``(distance [S, N, A, K], present [S, N, K], module_of [S, K], actions [S, N])`` for the
+    other combination rules (:func:`pmirl.arbitration.padded_rule_data`).
+    """
+
+    distance: object
+    weights: jnp.ndarray  # [S, C, B] ([S, N] for a combination rule)
 
 
 def subject_objectives(
-    model: ModularModel, data: PopulationData, weights: np.ndarray | None = None
+    model: ModularModel,
+    data: PopulationData,
+    weights: np.ndarray | None = None,
+    dtype: str = "float64",
 ) -> tuple[object, SubjectObjectives]:
     """The shared static spec and the stacked data of one :class:`Objective` per subject.
 
@@ -41,6 +51,8 @@ def subject_objectives(
         model: the modular model.
         data: the population data.
         weights: ``[N]`` per-decision weights (default 1).
+        dtype: the features' type in the objective (``"float32"`` computes the decays in
+            float32, Q and all sums stay float64; :class:`pmirl.objective.Objective`).
 
     Raises:
         ValueError: a subject has no decision of positive weight, or the subjects' objectives
@@ -53,13 +65,18 @@ def subject_objectives(
     for s, mask in enumerate(masks):
         if not w[mask].sum() > 0:
             raise ValueError(f"subject {data.subjects[s]} has no decision left to fit")
-        objectives.append(Objective(model, data.demos.subset(mask), weights=w[mask], pad_to=size))
+        objectives.append(
+            Objective(model, data.demos.subset(mask), weights=w[mask], pad_to=size, dtype=dtype)
+        )
     spec = objectives[0].spec
     if any(o.spec != spec for o in objectives):
         raise ValueError("the subjects' objectives differ in layout; cannot stack them")
-    return spec, SubjectObjectives(
-        jnp.stack([o.data[0] for o in objectives]), jnp.stack([o.data[1] for o in objectives])
-    )
+
+    def stack(*parts):
+        return jnp.stack(parts)
+
+    layouts = jax.tree_util.tree_map(stack, *[o.data[0] for o in objectives])
+    return spec, SubjectObjectives(layouts, jnp.stack([o.data[1] for o in objectives]))
 
 
 def total_log_likelihood(spec, thetas, stacked: SubjectObjectives):
@@ -95,9 +112,10 @@ def prepare(model: ModularModel, data: PopulationData) -> Arrays:
 
 
 def module_parameters(model: ModularModel, thetas):
-    """Per-subject module arrays ``rewards, discounts, radii`` (``[S, M]`` each) and eta."""
+    """Per-subject ``rewards, discounts, radii`` (``[S, M]`` each), the combination rule's
+    parameters ``[S, R]`` (``R = 0`` for the sum) and eta."""
     rewards, discounts, radii = jax.vmap(lambda th: model.unpack(th)[:3])(thetas)
-    return rewards, discounts, radii, model.unpack(thetas[0])[3]
+    return rewards, discounts, radii, model.rule_parameters(thetas), model.unpack(thetas[0])[3]
 
 
 def decision_log_likelihood(model: ModularModel, thetas, arrays: Arrays):
@@ -108,13 +126,13 @@ def decision_log_likelihood(model: ModularModel, thetas, arrays: Arrays):
         thetas: ``[S, D]`` parameter vectors, one per subject.
         arrays: :func:`prepare` output.
     """
-    rewards, discounts, radii, eta = module_parameters(model, thetas)
+    rewards, discounts, radii, extra, eta = module_parameters(model, thetas)
     s = arrays.subject_index
 
-    def one(r, g, rad, d, p):
-        return q_from_arrays(r, g, rad, d[None], p[None], arrays.module_of)[0]
+    def one(r, g, rad, e, d, p):
+        return q_with_rule(model.rule, e, r, g, rad, d[None], p[None], arrays.module_of)[0]
 
-    q = jax.vmap(one)(rewards[s], discounts[s], radii[s], arrays.distance, arrays.present)
+    q = jax.vmap(one)(rewards[s], discounts[s], radii[s], extra[s], arrays.distance, arrays.present)
     return softmax_log_likelihood(q, arrays.actions, eta)
 
 

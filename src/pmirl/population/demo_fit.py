@@ -1,0 +1,104 @@
+"""The demo's hierarchical fit: the simulated study's population posterior beside the truth.
+
+:func:`demo_posterior` is what ``pmirl demo`` runs after its maximum-likelihood fits: the
+hierarchical model (:func:`pmirl.population.study.synthetic_posterior`) on one task of the
+simulated study, with a reduced sampler (:data:`DEMO_SAMPLER`) so that the demo stays fast;
+:func:`demo_lines` is its section of the demo report. Without the ``bayes`` extra (NumPyro,
+ArviZ), in quick mode, or on given data (no truth to compare with) the section says why it
+was skipped and the demo goes on.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from pmirl.report import fmt
+
+DEMO_CHAINS, DEMO_WARMUP, DEMO_DRAWS = 2, 300, 300
+"""The demo's reduced sampler: 2 chains of 300 warm-up and 300 draws (the diagnostics say
+whether that sufficed; ``pmirl infer`` defaults to 4 x (1000 + 1000))."""
+
+
+def bayes_available() -> bool:
+    """Whether the ``bayes`` extra (NumPyro and ArviZ) is installed."""
+    return all(importlib.util.find_spec(m) is not None for m in ("numpyro", "arviz"))
+
+
+def demo_posterior(
+    trials: Sequence,
+    truth: dict | None,
+    tasks: Sequence[int],
+    out: Path,
+    quick: bool,
+    seed: int,
+) -> dict:
+    """The hierarchical fit of the demo's simulated study, or why it was skipped.
+
+    Args:
+        trials: the demo's trials.
+        truth: the simulated study's truth (None for given data: skipped).
+        tasks: the demo's tasks; the fit uses task 4 when present (every module matters),
+            else the last.
+        out: the demo's output folder (the fit writes to ``out/hierarchical``).
+        quick: the demo's quick mode (skipped).
+        seed: the sampler's seed.
+
+    Returns:
+        ``{"status": "ok", "task", "coverage", "summary", "files", "sampler"}`` or
+        ``{"status": "skipped", "reason"}``.
+    """
+    if truth is None:
+        return {"status": "skipped", "reason": "given data have no truth to compare with"}
+    if quick:
+        return {"status": "skipped", "reason": "quick mode (run the demo without --quick)"}
+    if not bayes_available():
+        return {
+            "status": "skipped",
+            "reason": "the bayes extra is not installed (pip install 'pmirl[bayes]')",
+        }
+    import warnings
+
+    from pmirl.population.infer import DiagnosticsWarning, Sampler
+    from pmirl.population.study import synthetic_posterior
+
+    task = 4 if 4 in tasks else max(tasks)
+    sampler = Sampler(chains=DEMO_CHAINS, warmup=DEMO_WARMUP, draws=DEMO_DRAWS, seed=seed)
+    with warnings.catch_warnings():  # the diagnostics are reported in the section instead
+        warnings.simplefilter("ignore", DiagnosticsWarning)
+        result = synthetic_posterior(trials, truth, task, out / "hierarchical", sampler)
+    return {
+        "status": "ok",
+        "task": task,
+        "sampler": {"chains": DEMO_CHAINS, "warmup": DEMO_WARMUP, "draws": DEMO_DRAWS},
+        **result,
+    }
+
+
+def demo_lines(section: dict | None, rel: Callable[[str | Path], str]) -> list[str]:
+    """The report section of :func:`demo_posterior`'s result (``rel``: a path relative to the
+    report)."""
+    lines = ["## Hierarchical Bayesian fit (population posterior)", ""]
+    if section is None or section["status"] != "ok":
+        reason = "not run" if section is None else section["reason"]
+        return lines + [f"Skipped: {reason}.", ""]
+    s = section["sampler"]
+    diag = section["summary"]["diagnostics"]
+    problems = "; ".join(diag.get("problems", [])) or "none"
+    lines += [
+        f"Task {section['task']}: every subject's rewards and discounts drawn from population "
+        f"distributions, sampled with NUTS ({s['chains']} chains x ({s['warmup']} warm-up + "
+        f"{s['draws']} draws); `pmirl infer` samples 4 x (1000 + 1000)). Forest plot: posterior "
+        "means and 95% intervals per subject, the population on top, the true values marked.",
+        "",
+        f"![hierarchical fit]({rel(section['files']['forest'])})",
+        "",
+        f"Subject parameters whose 95% interval covers the truth: "
+        f"{fmt(100 * section['coverage'], 0)}% (`{rel(section['files']['truth'])}`). "
+        f"Diagnostics: R-hat max {fmt(diag['r_hat_max'], 3)}, bulk ESS min "
+        f"{fmt(diag['ess_bulk_min'], 0)}, divergences {diag['divergences']}; problems: "
+        f"{problems}.",
+        "",
+    ]
+    return lines
