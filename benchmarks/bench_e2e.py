@@ -8,7 +8,8 @@ after another in this run:
 - *no cache, 1 thread*: this code with the compilation cache off (``PMIRL_JAX_CACHE=off``) and
   the fits one at a time (``PMIRL_THREADS=1``);
 - *cold cache*: a new, empty cache folder; fits on the cores;
-- *warm cache*: the same folder again (what every later run of the command sees).
+- *warm cache*: the same folder again (what every later run of the command sees);
+- *warm cache, 1 thread*: the same, with the fits one at a time (what the threads bring).
 
 Reported per run: wall seconds, CPU seconds of the process (user + system; far less sensitive
 than wall time to other work on a shared machine) and the 1-minute load average before and
@@ -31,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-VARIANTS = ("reference", "no cache, 1 thread", "cold cache", "warm cache")
+VARIANTS = ("reference", "no cache, 1 thread", "cold cache", "warm cache", "warm cache, 1 thread")
 LAUNCH = "from pmirl.cli import main; main()"
 """The command line of a run (``pmirl ARGS``, importing pmirl from ``PYTHONPATH`` first)."""
 
@@ -61,6 +62,8 @@ def variant_env(variant: str, cache: Path, reference_src: str | None) -> dict[st
         env["PMIRL_THREADS"] = "1"
     else:
         env["PMIRL_JAX_CACHE"] = str(cache)
+        if variant.endswith("1 thread"):
+            env["PMIRL_THREADS"] = "1"
     return env
 
 

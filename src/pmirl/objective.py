@@ -157,12 +157,19 @@ def _batch(spec, thetas, *args):
 
 
 def _penalized(spec, *args):
-    return lambda th: pure_objective(spec, th, *args, scan=True)[1]
+    """``theta -> (penalised objective, log likelihood)``, for ``value_and_grad(has_aux=True)``."""
+
+    def value(theta):
+        ll, pen = pure_objective(spec, theta, *args, scan=True)
+        return pen, ll
+
+    return value
 
 
 def _flat_value_and_grad(spec, theta, *args):
-    value, grad = jax.value_and_grad(_penalized(spec, *args))(theta)
-    return jnp.concatenate([value[None], grad])
+    """``[penalised objective, log likelihood, gradient of the penalised objective...]``."""
+    (value, ll), grad = jax.value_and_grad(_penalized(spec, *args), has_aux=True)(theta)
+    return jnp.concatenate([value[None], ll[None], grad])
 
 
 @partial(jax.jit, static_argnums=0)
@@ -296,14 +303,22 @@ class Objective:
         theta = self.model.check_theta(theta)
         self.n_evaluations += 1
         out = np.asarray(_value_and_grad(self._spec, theta, *self._args))
-        return float(out[0]), out[1:]
+        return float(out[0]), out[2:]
+
+    def values_at(self, theta) -> tuple[float, float]:
+        """Log likelihood and penalised objective at ``theta`` by the compiled function of
+        :meth:`value_and_grad` (an optimizer's end point: no compilation of its own)."""
+        theta = self.model.check_theta(theta)
+        self.n_evaluations += 1
+        out = np.asarray(_value_and_grad(self._spec, theta, *self._args))
+        return float(out[1]), float(out[0])
 
     def batch_value_and_grad(self, thetas) -> tuple[np.ndarray, np.ndarray]:
         """Penalised objectives ``[P]`` and gradients ``[P, D]`` of a population in one call."""
         thetas = self.model.check_theta(np.atleast_2d(thetas))
         self.n_evaluations += thetas.shape[0]
         out = np.asarray(_batch_value_and_grad(self._spec, thetas, *self._args))
-        return out[:, 0], out[:, 1:]
+        return out[:, 0], out[:, 2:]
 
     def hessian(self, theta, penalized: bool = False) -> np.ndarray:
         """Hessian ``[D, D]`` of the log likelihood (or of the penalised objective)."""

@@ -214,17 +214,17 @@ def _models(config: Config) -> dict[str, ModularModel]:
 def _truth_log_likelihood(objective: Objective, model: ModularModel, task) -> float:
     """The truth's log likelihood; with eta estimated, maximised over eta within the bounds.
 
-    Evaluated one parameter vector at a time (the shape the fit has already compiled).
+    Evaluated one parameter vector at a time, by the compiled function the fit's end point used.
     """
     m = len(task) // 2
     rewards, discounts = np.array(task[:m]), np.array(task[m:])
     if not model.estimate_eta:
-        return float(objective.batch(model.pack(rewards, discounts)[None])[0][0])
+        return objective.values_at(model.pack(rewards, discounts))[0]
     top = model.eta_max / max(np.abs(rewards).max(), 1e-12)
 
     def cost(log_eta: float) -> float:
         theta = model.pack(rewards, discounts, eta=float(np.exp(log_eta)))
-        return -float(objective.batch(theta[None])[0][0])
+        return -objective.values_at(theta)[0]
 
     res = minimize_scalar(
         cost, bounds=(np.log(1e-2), np.log(top)), method="bounded", options={"xatol": 1e-3}

@@ -112,12 +112,12 @@ def fit_cmaes(
         )[1]
     stop = es.stop()
     theta = to_x(best["u"])
-    ll, pen = objective.batch(theta[None])
+    ll, pen = objective.values_at(theta)
     return FitResult(
         model=model,
         params=theta,
-        log_likelihood=float(ll[0]),
-        objective=float(pen[0]),
+        log_likelihood=ll,
+        objective=pen,
         n_evaluations=objective.n_evaluations - n_eval_before,
         converged=any(k in stop for k in ("tolfun", "tolx", "tolfunhist", "tolstagnation")),
         message=", ".join(f"{k}={v}" for k, v in stop.items()) or "stopped",

@@ -96,12 +96,12 @@ def fit_lbfgs(
     before = objective.n_evaluations
     runs = [_run_unit_cube(objective, s, max_iterations, tol) for s in starts]
     best = min(runs, key=lambda r: r.fun)
-    ll, pen = objective.batch(best.x[None])
+    ll, pen = objective.values_at(best.x)
     return FitResult(
         model=model,
         params=best.x,
-        log_likelihood=float(ll[0]),
-        objective=float(pen[0]),
+        log_likelihood=ll,
+        objective=pen,
         n_evaluations=objective.n_evaluations - before,
         converged=bool(best.success),
         message=str(best.message),
