@@ -117,6 +117,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     variants = [v for v in args.variants if v != "reference" or args.reference_src]
     out = args.out or Path(tempfile.mkdtemp(prefix="pmirl-bench-e2e-"))
+    out.mkdir(parents=True, exist_ok=True)
     rows = []
     for name in args.commands:
         if (name == "table-4.2" and not args.data) or (name == "demo-study" and not args.study):

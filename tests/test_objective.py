@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pmirl.features import Demonstrations, Features
+from pmirl.fitting import fit_lbfgs
 from pmirl.layout import chunking, segments
 from pmirl.model import ModularModel
 from pmirl.modules import Module
@@ -116,6 +117,34 @@ def test_weights_and_padding():
         Objective(model, demos, pad_to=3)
     with pytest.raises(ValueError, match="weights must be finite"):
         Objective(model, demos, weights=-np.ones(len(demos)))
+
+
+@pytest.mark.parametrize("pad_to", [64, 333, 20_000])  # one chunk, odd size, several chunks
+def test_padded_objective_equals_unpadded_values_gradients_and_fits(pad_to):
+    _, _, demos, model = setup(4, n=40, estimate_eta=True)
+    theta = model.pack([0.8, -0.4, 0.3], [0.9, 0.5, 0.7], [0, 0.2, 0])
+    plain = Objective(model, demos, l1=0.1, pad_to=len(demos))
+    padded = Objective(model, demos, l1=0.1, pad_to=pad_to)
+    v0, g0 = plain.value_and_grad(theta)
+    v1, g1 = padded.value_and_grad(theta)
+    assert v1 == pytest.approx(v0, rel=1e-12)
+    np.testing.assert_allclose(g1, g0, rtol=1e-10, atol=1e-12)
+    fits = [fit_lbfgs(o, n_starts=2, random_state=3) for o in (plain, padded)]
+    assert fits[1].log_likelihood == pytest.approx(fits[0].log_likelihood, abs=1e-4)
+
+
+def test_values_at_is_log_likelihood_and_penalized():
+    rng, _, demos, model = setup(5, estimate_eta=True)
+    obj = Objective(model, demos, l1=0.7)
+    theta = model.pack(rng.uniform(0.2, 2, 3), rng.uniform(0.2, 0.95, 3), [0, 0.3, 0])
+    before = obj.n_evaluations
+    ll, pen = obj.values_at(theta)
+    assert obj.n_evaluations == before + 1
+    assert ll == pytest.approx(obj.log_likelihood(theta), rel=1e-12)
+    assert pen == pytest.approx(obj.penalized(theta), rel=1e-12)
+    assert pen < ll  # the L1 term is subtracted
+    value, grad = obj.value_and_grad(theta)
+    assert value == pytest.approx(pen, rel=1e-12) and grad.shape == (model.n_parameters,)
 
 
 # ----- the specialised objective against the general form -----------------------------------
