@@ -159,3 +159,27 @@ def test_config_validation():
     settings = Config(quick=True).resolved()
     assert settings["n_subjects"] == 1 and settings["n_folds"] == 0
     assert Config(n_trials=7).resolved()["n_trials"] == 7
+
+
+@pytest.mark.slow
+def test_quick_demo_on_two_worker_processes_is_the_same(quick_demo, tmp_path):
+    """``pmirl demo --workers 2``: every unit pickled to a worker process, the same results."""
+    pytest.importorskip("distributed")
+    from pmirl import parallel
+
+    out, here = quick_demo
+    with parallel.cluster(workers=2):
+        there = run(Config(quick=True, seed=1), tmp_path, progress=False)
+    assert _untimed(there["evaluation"]) == _untimed(here["evaluation"])
+    assert _untimed(there["fits"]) == _untimed(here["fits"])
+    for name in ("figure-4.4/figure-4.4.csv", "figure-4.5/figure-4.5.csv"):
+        assert (tmp_path / name).read_text() == (out / name).read_text()
+
+
+def _untimed(tree):
+    """``tree`` without its wall-clock times (the only thing allowed to differ)."""
+    if isinstance(tree, dict):
+        return {k: _untimed(v) for k, v in tree.items() if "time" not in k}
+    if isinstance(tree, list):
+        return [_untimed(v) for v in tree]
+    return tree

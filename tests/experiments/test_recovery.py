@@ -87,3 +87,28 @@ def test_rows_compare_with_the_simulated_truth(small_run):
 def test_config_rejects_bad_settings(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Config(**kwargs)
+
+
+def test_on_a_dask_cluster_the_fits_are_the_same(small_run, tmp_path):
+    """Every subject x task fit is a work unit: on a 2-worker cluster the same numbers."""
+    distributed = pytest.importorskip("distributed")
+    from pmirl import parallel
+
+    out, _ = small_run
+    with (
+        distributed.LocalCluster(
+            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
+        ) as local,
+        parallel.cluster(scheduler=local.scheduler_address),
+    ):
+        run(Config(**SMALL), tmp_path, progress=False)
+    assert (tmp_path / "recovery.csv").read_text() == (out / "recovery.csv").read_text()
+    with (
+        (out / "recovery-fits.csv").open() as here,
+        (tmp_path / "recovery-fits.csv").open() as there,
+    ):
+        untimed = [
+            [{k: v for k, v in r.items() if "time" not in k} for r in csv.DictReader(f)]
+            for f in (here, there)
+        ]
+    assert untimed[0] == untimed[1]
