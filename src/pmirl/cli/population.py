@@ -1,37 +1,79 @@
-"""The population commands: ``pmirl infer`` (hierarchical Bayesian fit) and ``pmirl compare``."""
+"""The population commands: ``pmirl infer`` (hierarchical Bayesian fit) and ``pmirl compare``.
+
+Both take the shared reading, run and cluster options (:mod:`pmirl.cli._common`) and the
+sampler's (:data:`SAMPLING`). With ``--scheduler`` or ``--workers`` every NUTS chain is a Dask
+work unit seeded from ``--seed`` and its chain number (:mod:`pmirl.population.infer`): the
+posterior is the same for any number of workers.
+"""
 
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from pmirl.cli._common import (
-    CUTOFF_END,
-    CUTOFF_START,
-    CutoffEnd,
-    CutoffStart,
-    Force,
-    Format,
+    DASK,
+    READING,
+    RUN,
+    Cluster,
+    OptionGroup,
     Out,
-    Quiet,
-    Seed,
-    Subjects,
+    Reading,
+    Run,
     _done,
     _json,
-    _read,
     check_output,
+    with_options,
 )
 
-Chains = Annotated[int, typer.Option("--chains", help="NUTS chains.")]
-Draws = Annotated[int, typer.Option("--draws", help="Kept draws per chain.")]
-Warmup = Annotated[int, typer.Option("--warmup", help="Warm-up (adaptation) steps per chain.")]
+Chains = Annotated[int, typer.Option("--chains", min=1, help="NUTS chains.")]
+Draws = Annotated[int, typer.Option("--draws", min=1, help="Kept draws per chain.")]
+Warmup = Annotated[
+    int, typer.Option("--warmup", min=1, help="Warm-up (adaptation) steps per chain.")
+]
 ChainMethod = Annotated[
-    str, typer.Option("--chain-method", help="'vectorized', 'parallel' or 'sequential'.")
+    str,
+    typer.Option(
+        "--chain-method",
+        help="'vectorized', 'parallel', 'sequential' or 'units' (one work unit per chain; "
+        "the default on a Dask cluster).",
+    ),
 ]
 TaskList = Annotated[list[int], typer.Option("--task", help="Task(s) (repeatable).")]
+DataArg = Annotated[Path, typer.Argument(help="Data folder or file.")]
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """``--chains``, ``--warmup``, ``--draws``, ``--chain-method``."""
+
+    chains: int = 4
+    warmup: int = 1000
+    draws: int = 1000
+    chain_method: str = "vectorized"
+
+    def sampler(self, seed: int):
+        """The :class:`pmirl.population.infer.Sampler` of these options and ``seed``."""
+        from pmirl.population.infer import Sampler
+
+        return Sampler(self.chains, self.warmup, self.draws, seed, self.chain_method)
+
+
+SAMPLING = OptionGroup(
+    "sampling",
+    Sampling,
+    (
+        ("chains", Chains, 4),
+        ("warmup", Warmup, 1000),
+        ("draws", Draws, 1000),
+        ("chain_method", ChainMethod, "vectorized"),
+    ),
+)
+"""The sampler's options -> ``sampling: Sampling``."""
 
 
 def register(app: typer.Typer) -> None:
@@ -58,110 +100,100 @@ def read_groups(path: Path) -> dict[str, str]:
     return out
 
 
-def _prepare(out: Path, force: bool, chains: int, chain_method: str) -> None:
-    """Check the output folder; for ``parallel`` chains, one JAX CPU device per chain (set
-    before JAX runs anything)."""
+def _prepare(out: Path, run: Run, sampling: Sampling, cluster: Cluster):
+    """Check the output folder and return the sampler: on a cluster its chains are work units;
+    for ``parallel`` chains, one JAX CPU device per chain (set before JAX runs anything)."""
     from pmirl.population.infer import use_host_devices
 
-    check_output(out, "dir", force)
-    if chain_method == "parallel":
-        use_host_devices(chains)
+    check_output(out, "dir", run.force)
+    on_cluster = cluster.scheduler is not None or (cluster.workers or 1) > 1
+    if on_cluster and sampling.chain_method == "vectorized":  # the default: units there
+        sampling = Sampling(sampling.chains, sampling.warmup, sampling.draws, "units")
+    if sampling.chain_method == "parallel":
+        use_host_devices(sampling.chains)
+    return sampling.sampler(run.seed)
 
 
-def _sampler(chains: int, warmup: int, draws: int, seed: int, chain_method: str):
-    from pmirl.population.infer import Sampler
-
-    return Sampler(chains=chains, warmup=warmup, draws=draws, seed=seed, chain_method=chain_method)
-
-
+@with_options(SAMPLING, READING, RUN, DASK)
 def infer_command(
-    data: Annotated[Path, typer.Argument(help="Data folder or file.")],
+    data: DataArg,
     task: TaskList,
     out: Out = Path("pmirl-infer"),
-    fmt: Format = "auto",
-    subjects: Subjects = None,
     groups: Annotated[
-        Path | None, typer.Option("--groups", help="CSV file: subject,group.")
+        Path | None,
+        typer.Option("--groups", help="CSV file: subject,group (default: the data's group)."),
     ] = None,
-    chains: Chains = 4,
-    warmup: Warmup = 1000,
-    draws: Draws = 1000,
-    chain_method: ChainMethod = "vectorized",
     ppc_draws: Annotated[
         int, typer.Option("--ppc-draws", help="Posterior draws walked per trial (0: no PPC).")
     ] = 10,
-    seed: Seed = 0,
-    cutoff_start: CutoffStart = CUTOFF_START,
-    cutoff_end: CutoffEnd = CUTOFF_END,
-    force: Force = False,
-    quiet: Quiet = False,
+    *,
+    sampling: Sampling,
+    reading: Reading,
+    run: Run,
+    cluster: Cluster,
 ) -> None:
     """Hierarchical Bayesian fit per task (NUTS): posterior.nc, summary.json, tables, figures."""
     from pmirl.population.study import infer_study
 
-    _prepare(out, force, chains, chain_method)
-    trials, _ = _read(data, fmt, subjects, task, (cutoff_start, cutoff_end), quiet)
+    sampler = _prepare(out, run, sampling, cluster)
+    trials, _ = reading.read(data, task, run.quiet)
     mapping = read_groups(groups) if groups is not None else None
-    result = infer_study(
-        trials,
-        sorted(set(task)),
-        out,
-        _sampler(chains, warmup, draws, seed, chain_method),
-        groups=mapping,
-        ppc_draws=ppc_draws,
-        progress=not quiet,
-    )
-    for number, summary in result["tasks"].items():
-        diag = summary["diagnostics"]
-        print(
-            f"task {number}: r_hat_max {diag['r_hat_max']:.3f}, ess_bulk_min "
-            f"{diag['ess_bulk_min']:.0f}, divergences {diag['divergences']}"
+    with cluster.context():
+        result = infer_study(
+            trials,
+            sorted(set(task)),
+            out,
+            sampler,
+            groups=mapping,
+            ppc_draws=ppc_draws,
+            progress=not run.quiet,
         )
-        for module, values in summary.get("population", {}).items():
-            if module != "eta":
-                r, g = values["reward"], values["discount"]
-                print(
-                    f"  {module:>10}: reward {r['mean']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}]"
-                    f"  discount {g['mean']:.3f} [{g['low']:.3f}, {g['high']:.3f}]"
-                )
+    for number, summary in result["tasks"].items():
+        _print_task(number, summary)
     _done(result, out)
 
 
+def _print_task(number, summary: dict) -> None:
+    """The diagnostics and population intervals of one task (stdout)."""
+    diag = summary["diagnostics"]
+    print(
+        f"task {number}: r_hat_max {diag['r_hat_max']:.3f}, ess_bulk_min "
+        f"{diag['ess_bulk_min']:.0f}, divergences {diag['divergences']}"
+    )
+    for module, values in summary.get("population", {}).items():
+        if module != "eta":
+            r, g = values["reward"], values["discount"]
+            print(
+                f"  {module:>10}: reward {r['mean']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}]"
+                f"  discount {g['mean']:.3f} [{g['low']:.3f}, {g['high']:.3f}]"
+            )
+
+
+@with_options(SAMPLING, READING, RUN, DASK)
 def compare_command(
-    data: Annotated[Path, typer.Argument(help="Data folder or file.")],
+    data: DataArg,
     task: Annotated[int, typer.Option("--task", help="The task.")],
     out: Out = Path("pmirl-compare"),
-    fmt: Format = "auto",
-    subjects: Subjects = None,
-    chains: Chains = 4,
-    warmup: Warmup = 1000,
-    draws: Draws = 1000,
-    chain_method: ChainMethod = "vectorized",
     max_refits: Annotated[
         int, typer.Option("--max-refits", help="Exact refits of high Pareto-k trials per model.")
     ] = 8,
     folds: Annotated[int, typer.Option("--folds", help="CV folds of the ML fits.")] = 4,
-    seed: Seed = 0,
-    cutoff_start: CutoffStart = CUTOFF_START,
-    cutoff_end: CutoffEnd = CUTOFF_END,
-    force: Force = False,
-    quiet: Quiet = False,
+    *,
+    sampling: Sampling,
+    reading: Reading,
+    run: Run,
+    cluster: Cluster,
 ) -> None:
     """Leave-one-trial-out model comparison (pooled / independent / hierarchical, module
     subsets) and ML AIC/BIC/CV: compare.json, loo.csv, ml.csv, compare.md, compare.png."""
     from pmirl.population.study import compare_study, frame_markdown
 
-    _prepare(out, force, chains, chain_method)
-    trials, _ = _read(data, fmt, subjects, [task], (cutoff_start, cutoff_end), quiet)
-    result = compare_study(
-        trials,
-        task,
-        out,
-        _sampler(chains, warmup, draws, seed, chain_method),
-        max_refits=max_refits,
-        ml_folds=folds,
-        seed=seed,
-    )
+    sampler = _prepare(out, run, sampling, cluster)
+    trials, _ = reading.read(data, [task], run.quiet)
+    with cluster.context():
+        result = compare_study(
+            trials, task, out, sampler, max_refits=max_refits, ml_folds=folds, seed=run.seed
+        )
     import pandas as pd
 
     print(frame_markdown(pd.DataFrame(result["loo"])))

@@ -251,6 +251,12 @@ def _trial_group(values: np.ndarray | None, rows: np.ndarray, where: Where, name
     return first
 
 
+def _trial_meta(objects_path, path_reversed: bool, group: str | None) -> dict:
+    """A table trial's ``meta``: its source, whether its path was reversed, its group."""
+    meta = {"format": "table", "objects_file": str(objects_path), "path_reversed": path_reversed}
+    return meta if group is None else {**meta, "group": group}
+
+
 def _require(frame: pd.DataFrame, columns: Iterable[str], path: str | Path) -> None:
     absent = [c for c in columns if c not in frame.columns]
     if absent:
@@ -491,9 +497,6 @@ def read_table(
                 path, flipped = path[::-1].copy(), True
         reversed_ += flipped
         empty = np.zeros((0, 2))
-        meta = {"format": "table", "objects_file": str(objects_path), "path_reversed": flipped}
-        if group["group"] is not None:
-            meta["group"] = group["group"]
         trial = Trial(
             subject=subject,
             trial=number,
@@ -510,7 +513,7 @@ def read_table(
             target_radius=group.get("target_radius"),
             obstacle_radius=group.get("obstacle_radius"),
             source=str(samples_path),
-            meta=meta,
+            meta=_trial_meta(objects_path, flipped, group["group"]),
         )
         trials.append(trial)
     trials.sort(key=trial_sort_key)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -41,7 +42,7 @@ from pmirl.population.pointwise import (
 )
 from pmirl.population.warmstart import warm_start
 
-CHAIN_METHODS = ("vectorized", "parallel", "sequential")
+CHAIN_METHODS = ("vectorized", "parallel", "sequential", "units")
 INITS = ("laplace", "uniform")
 RHAT_MAX = 1.01
 ESS_MIN = 400
@@ -63,7 +64,11 @@ class Sampler:
         seed: the master seed (chains get independent streams from it).
         chain_method: ``"vectorized"`` (one program, all chains in lock-step), ``"parallel"``
             (one CPU device per chain: needs ``numpyro.set_host_device_count`` before JAX
-            starts) or ``"sequential"``.
+            starts), ``"sequential"`` or ``"units"``: every chain a work unit of
+            :func:`pmirl.parallel.map_units` (on the Dask cluster of an enclosing
+            :func:`pmirl.parallel.cluster` block, else in this process), seeded from ``seed``
+            and the chain's number only, so the posterior is the same for any number of
+            workers (the other methods split one key over the chains instead).
         target_accept: NUTS target acceptance probability.
         max_tree_depth: NUTS maximum tree depth.
         dense_mass: adapt a dense mass matrix (the reward-discount and scale correlations
@@ -138,6 +143,16 @@ def use_host_devices(n: int) -> None:
 
 def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
     """Run NUTS on ``pm``; return samples and extra fields grouped by chain."""
+    if sampler.chain_method == "units":
+        return _chain_units(pm, stacked, sampler)
+    return _mcmc(pm, stacked, sampler, progress)
+
+
+EXTRA_FIELDS = ("diverging", "energy", "num_steps", "adapt_state.step_size", "accept_prob")
+
+
+def _mcmc(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
+    """All chains in one :class:`numpyro.infer.MCMC` (one key split over the chains)."""
     from numpyro.infer import MCMC, NUTS, init_to_uniform
 
     start, mass = _start(pm, stacked, sampler)
@@ -160,13 +175,36 @@ def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
     # with chain_method="parallel" and fewer CPU devices than chains, numpyro warns and runs
     # the chains sequentially (use_host_devices must run before JAX starts)
     mcmc.run(
-        jax.random.PRNGKey(sampler.seed),
-        stacked,
-        init_params=start,
-        extra_fields=("diverging", "energy", "num_steps", "adapt_state.step_size", "accept_prob"),
+        jax.random.PRNGKey(sampler.seed), stacked, init_params=start, extra_fields=EXTRA_FIELDS
     )
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     extra = {k: np.asarray(v) for k, v in mcmc.get_extra_fields(group_by_chain=True).items()}
+    return samples, extra
+
+
+_NUMPYRO_LOCK = threading.Lock()
+"""NumPyro's effect handlers live on one process-wide stack: two models traced at once in two
+threads (a threaded Dask worker) would mix their sites, so a process runs one chain at a time."""
+
+
+def run_chain(unit: tuple, seed: int) -> tuple[dict, dict]:
+    """One chain of ``unit = (population model, stacked data, sampler)`` seeded by ``seed``
+    (the work unit of ``chain_method="units"``; :func:`pmirl.parallel.map_units`)."""
+    pm, stacked, sampler = unit
+    one = dataclasses.replace(sampler, chains=1, seed=seed % 2**31, chain_method="sequential")
+    with _NUMPYRO_LOCK:
+        return _mcmc(pm, jax.tree_util.tree_map(jnp.asarray, stacked), one)
+
+
+def _chain_units(pm: PopulationModel, stacked, sampler: Sampler):
+    """Every chain a :func:`pmirl.parallel.map_units` unit (seed: study seed and chain key)."""
+    from pmirl.parallel import map_units
+
+    data = jax.tree_util.tree_map(np.asarray, stacked)
+    units = {("chain", c): (pm, data, sampler) for c in range(sampler.chains)}
+    done = list(map_units(run_chain, units, seed=sampler.seed).values())
+    samples = {k: np.concatenate([d[0][k] for d in done]) for k in done[0][0]}
+    extra = {k: np.concatenate([d[1][k] for d in done]) for k in done[0][1]}
     return samples, extra
 
 
