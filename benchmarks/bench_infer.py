@@ -8,8 +8,12 @@ likelihood fit (L-BFGS) of the same decisions.
     python benchmarks/bench_infer.py --data /path/to/vr-walking --task 4
     python benchmarks/bench_infer.py --data DIR --methods vectorized,parallel --draws 1000
 
-Prints a table (stdout): wall time (compile + warm-up + draws), sampling time, mean leapfrog
-steps per draw, bulk ESS per second, R-hat, divergences.
+Prints a table (stdout): wall time (compile + warm start + warm-up + draws), CPU time of the
+sampling process (user + system; on a machine shared with other work the wall time grows, the
+CPU time much less: on an idle 2-core machine, ``parallel`` chains take about CPU / 2 of wall
+time), sampling time, mean leapfrog steps per draw, the share of draws at the maximum tree
+depth, the final step size, the mean acceptance probability, bulk ESS per second, R-hat,
+divergences; and the load average at the start and the end.
 """
 
 from __future__ import annotations
@@ -28,6 +32,15 @@ def _data(path: str, task: int):
 
     trials, _ = read_trials(path, tasks=[task])
     return task_data(trials, task)[0]
+
+
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process, all its threads: the work itself, which
+    other processes on a shared machine do not inflate the way they inflate wall time."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def worker(args) -> None:
@@ -54,11 +67,11 @@ def worker(args) -> None:
         init=args.init,
         dtype=args.dtype,
     )
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), _cpu_s()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         post = infer(data, navigation_model(), sampler=sampler, warn=False)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, _cpu_s() - cpu
     d = post.diagnostics
     stats = post.idata.sample_stats
     print(
@@ -66,6 +79,7 @@ def worker(args) -> None:
             {
                 "method": args.worker,
                 "wall_s": wall,
+                "cpu_s": cpu,
                 "sampling_s": post.wall_time_s,
                 "steps": float(stats["n_steps"].mean()),
                 "depth_max_share": float(
@@ -135,20 +149,25 @@ def main() -> None:
     )
     rows = []
     for method in args.methods.split(","):
-        cmd = [sys.executable, __file__, "--worker", method] + [
-            f"--{k}={getattr(args, k)}"
-            for k in ("data", "task", "chains", "warmup", "draws", "seed", "init", "dtype")
-        ] + [f"--target-accept={args.target_accept}", f"--max-tree-depth={args.max_tree_depth}"]
+        cmd = (
+            [sys.executable, __file__, "--worker", method]
+            + [
+                f"--{k}={getattr(args, k)}"
+                for k in ("data", "task", "chains", "warmup", "draws", "seed", "init", "dtype")
+            ]
+            + [f"--target-accept={args.target_accept}", f"--max-tree-depth={args.max_tree_depth}"]
+        )
         out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
         rows.append(json.loads(out.strip().splitlines()[-1]))
     print(
-        "| chain method | wall s | sampling s | steps/draw | at max depth | step size | accept "
-        "| ESS bulk min | ESS/s | R-hat max | divergences |"
+        "| chain method | wall s | CPU s | sampling s | steps/draw | at max depth | step size "
+        "| accept | ESS bulk min | ESS/s | R-hat max | divergences |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(
-            f"| {r['method']} | {r['wall_s']:.0f} | {r['sampling_s']:.0f} | {r['steps']:.0f} | "
+            f"| {r['method']} | {r['wall_s']:.0f} | {r['cpu_s']:.0f} | {r['sampling_s']:.0f} | "
+            f"{r['steps']:.0f} | "
             f"{100 * r['depth_max_share']:.0f}% | {r['step_size']:.3f} | {r['accept']:.2f} | "
             f"{r['ess_bulk_min']:.0f} | {r['ess_bulk_min'] / r['wall_s']:.2f} | "
             f"{r['r_hat_max']:.3f} | {r['divergences']} |"

@@ -39,8 +39,8 @@ ChainMethod = Annotated[
     str,
     typer.Option(
         "--chain-method",
-        help="'vectorized', 'parallel', 'sequential' or 'units' (one work unit per chain; "
-        "the default on a Dask cluster).",
+        help="'parallel' (one CPU device per chain), 'vectorized', 'sequential' or 'units' "
+        "(one work unit per chain; the default on a Dask cluster).",
     ),
 ]
 TaskList = Annotated[list[int], typer.Option("--task", help="Task(s) (repeatable).")]
@@ -54,7 +54,7 @@ class Sampling:
     chains: int = 4
     warmup: int = 1000
     draws: int = 1000
-    chain_method: str = "vectorized"
+    chain_method: str = "parallel"
 
     def sampler(self, seed: int):
         """The :class:`pmirl.population.infer.Sampler` of these options and ``seed``."""
@@ -70,7 +70,7 @@ SAMPLING = OptionGroup(
         ("chains", Chains, 4),
         ("warmup", Warmup, 1000),
         ("draws", Draws, 1000),
-        ("chain_method", ChainMethod, "vectorized"),
+        ("chain_method", ChainMethod, "parallel"),
     ),
 )
 """The sampler's options -> ``sampling: Sampling``."""
@@ -107,7 +107,7 @@ def _prepare(out: Path, run: Run, sampling: Sampling, cluster: Cluster):
 
     check_output(out, "dir", run.force)
     on_cluster = cluster.scheduler is not None or (cluster.workers or 1) > 1
-    if on_cluster and sampling.chain_method == "vectorized":  # the default: units there
+    if on_cluster and sampling.chain_method == "parallel":  # the default: units there
         sampling = Sampling(sampling.chains, sampling.warmup, sampling.draws, "units")
     if sampling.chain_method == "parallel":
         use_host_devices(sampling.chains)
