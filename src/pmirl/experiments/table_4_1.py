@@ -423,51 +423,69 @@ def _markdown(config: Config, rows: list[dict], wall: float) -> str:
     return "\n".join(notes) + "\n"
 
 
-def _task_records(config: Config, models, task, t: int, layouts, seeds, advance) -> dict:
-    """Every layout's fits of one task in each setting, and its policy-equivalent set.
-
-    The fits are independent and seeded per layout, so they run on the cores
-    (:func:`pmirl.fitting.pool.thread_map`); the records do not depend on it.
-    """
-    layout_seeds, fit_seeds = seeds
+def _task_jobs(config: Config, models, task, t: int, layouts) -> list[tuple]:
+    """The work of one task: per layout its fits (one per setting) and, for the first
+    ``interval_layouts`` layouts, the policy-equivalent set: ``(kind, t, i, setting, inputs)``."""
     truth_model = models["truth"]
     m = config.n_modules
-    out: dict[str, list] = {"equivalent": [], **{s: [] for s in config.settings}}
     theta_true = truth_model.pack(task[:m], task[m:])
     jobs = []
     for i, layout in enumerate(layouts):
         features = grid_features(layout)
         q_true = truth_model.q_values(theta_true, features)
+        detailed = i < config.interval_layouts
+        if detailed and config.equivalence_grid:
+            jobs.append(("equivalent", t, i, None, (features, q_true)))
         demos = expert_demonstrations(
             layout, truth_model, theta_true, policy="greedy", ties=config.ties
         )
-        detailed = i < config.interval_layouts
-        if detailed and config.equivalence_grid:
-            out["equivalent"].append(
-                policy_equivalent_set(truth_model, features, q_true, n_grid=config.equivalence_grid)
-            )
         profile = config.intervals == "profile" and detailed
-        jobs += [(i, s, demos, q_true, features, profile) for s in config.settings]
+        jobs += [("fit", t, i, s, (demos, q_true, features, profile)) for s in config.settings]
+    return jobs
 
-    def one(job):
-        i, setting, demos, q_true, features, profile = job
-        rec = _fit_one(
-            config, models[setting], demos, q_true, features, fit_seeds[i], task, profile
+
+def _run_job(config: Config, models, layouts, seeds, advance, job: tuple):
+    """One job of :func:`_task_jobs`: a fit's record, or a policy-equivalent set."""
+    kind, t, i, setting, inputs = job
+    if kind == "equivalent":
+        features, q_true = inputs
+        return policy_equivalent_set(
+            models["truth"], features, q_true, n_grid=config.equivalence_grid
         )
-        rec["layout"] = {
-            "seed": layout_seeds[i],
-            "objects": [c.tolist() for c in layouts[i].objects],
-        }
-        rec["n_decisions"] = len(demos)
-        return rec
+    layout_seeds, fit_seeds = seeds
+    demos, q_true, features, profile = inputs
+    rec = _fit_one(
+        config, models[setting], demos, q_true, features, fit_seeds[i], config.tasks[t], profile
+    )
+    rec["layout"] = {"seed": layout_seeds[i], "objects": [c.tolist() for c in layouts[i].objects]}
+    rec["n_decisions"] = len(demos)
+    advance(description=f"Table 4.1: task {t + 1}")
+    return rec
 
-    def done():
-        advance(description=f"Table 4.1: task {t + 1}")
 
+def _all_records(config: Config, models, layouts, seeds, advance) -> dict[int, dict[str, list]]:
+    """Every task's fits per setting and policy-equivalent sets: ``{t: {"equivalent": [...],
+    setting: [record per layout]}}``.
+
+    The jobs are independent and seeded per layout, so they all run in one pool of threads on
+    the cores (:func:`pmirl.fitting.pool.thread_map`; CMA-ES with restarts: one at a time); the
+    records do not depend on it.
+    """
+    jobs = [
+        j
+        for t, task in enumerate(config.tasks)
+        for j in _task_jobs(config, models, task, t, layouts)
+    ]
     threads = None if thread_safe(config.method, config.restarts) else 1
-    for job, rec in zip(jobs, thread_map(one, jobs, threads, done=done), strict=True):
-        out[job[1]].append(rec)
-    return out
+    done = thread_map(
+        lambda job: _run_job(config, models, layouts, seeds, advance, job), jobs, threads
+    )
+    records = {
+        t: {"equivalent": [], **{s: [] for s in config.settings}} for t in range(len(config.tasks))
+    }
+    for (kind, t, _, setting, _), result in zip(jobs, done, strict=True):
+        records[t]["equivalent" if kind == "equivalent" else setting].append(result)
+    return records
 
 
 def run(config: Config | None, out: Path | str, progress: bool = True) -> ExperimentResult:
@@ -500,13 +518,9 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
         )
         for s in layout_seeds
     ]
-    records: dict[int, dict[str, list]] = {}
     total = len(config.tasks) * config.n_layouts * len(config.settings)
     with _common.progress(total, "Table 4.1", progress) as advance:
-        for t, task in enumerate(config.tasks):
-            records[t] = _task_records(
-                config, models, task, t, layouts, (layout_seeds, fit_seeds), advance
-            )
+        records = _all_records(config, models, layouts, (layout_seeds, fit_seeds), advance)
     rows = _summaries(config, records)
     wall = time.perf_counter() - start
     files = {
