@@ -176,11 +176,11 @@ def _leaves(group=None, path=()):
 
 
 def _fits_many() -> list[tuple[str, ...]]:
-    """Every command that fits more than one model: fit, evaluate, demo, infer and each
+    """Every command that fits more than one model: fit, evaluate, demo, infer, compare and each
     registry experiment marked ``many_fits``."""
     from pmirl.experiments.registry import experiments
 
-    return [("fit",), ("evaluate",), ("demo",), ("infer",)] + [
+    return [("fit",), ("evaluate",), ("demo",), ("infer",), ("compare",)] + [
         ("reproduce", e.name) for e in experiments() if e.many_fits
     ]
 
