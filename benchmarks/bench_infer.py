@@ -56,17 +56,9 @@ def worker(args) -> None:
     from pmirl.population.infer import Sampler, infer
 
     data = _data(args.data, args.task)
-    sampler = Sampler(
-        args.chains,
-        args.warmup,
-        args.draws,
-        args.seed,
-        args.worker,
-        target_accept=args.target_accept,
-        max_tree_depth=args.max_tree_depth,
-        init=args.init,
-        dtype=args.dtype,
-    )
+    fields = ("chains", "warmup", "draws", "seed", "target_accept", "max_tree_depth", "init")
+    options = {name: getattr(args, name) for name in (*fields, "dtype")}
+    sampler = Sampler(chain_method=args.worker, **options)
     start, cpu = time.perf_counter(), _cpu_s()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -68,6 +68,7 @@ def test_task_data_groups_subjects_by_the_column(grouped_study):
     }
 
 
+@pytest.mark.slow
 def test_infer_groups_by_the_column_without_groups_file(grouped_study, tmp_path):
     out = tmp_path / "out"
     args = ["infer", str(grouped_study), "--task", "4", "--out", str(out), "--chains", "2"]

@@ -65,6 +65,7 @@ def test_hierarchical_starts_are_finite_and_ordered_like_numpyro(small_populatio
     np.testing.assert_allclose(pm.x_from_samples(values), ws.subject_modes, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_warm_and_uniform_starts_sample_the_same_posterior(small_population):
     data, model, _ = small_population
     means = {}
