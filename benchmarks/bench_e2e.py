@@ -16,7 +16,9 @@ than wall time to other work on a shared machine) and the 1-minute load average 
 after. The JSON of each run is kept (``--out``) so that results can be compared.
 
 Run: ``python benchmarks/bench_e2e.py --data ../shared/data/vr-walking [--study DIR]
-[--reference-src DIR] [--commands table-4.2 table-4.1 demo demo-study] [--variants ...]``
+[--reference-src DIR] [--src DIR] [--commands table-4.2 table-4.1 demo demo-study]
+[--variants ...]`` (``--src``: a snapshot of this checkout's ``src``, so that edits made
+while it runs do not enter the measurement)
 (``--study``: a larger study in the vr-walking layout, e.g. ``pmirl simulate --subjects 22``,
 for ``demo-study``).
 """
@@ -50,10 +52,14 @@ def command_args(name: str, data: str | None, study: str | None, out: Path) -> l
     raise ValueError(f"unknown command {name!r}")
 
 
-def variant_env(variant: str, cache: Path, reference_src: str | None) -> dict[str, str]:
-    """The environment of one variant (module docstring)."""
+def variant_env(
+    variant: str, cache: Path, reference_src: str | None, src: str | None = None
+) -> dict[str, str]:
+    """The environment of one variant (module docstring); ``src``: the code of the others."""
     env = dict(os.environ)
     env.pop("PMIRL_THREADS", None)
+    if src:
+        env["PYTHONPATH"] = str(src)
     if variant == "reference":
         env["PYTHONPATH"] = str(reference_src)
         env["PMIRL_JAX_CACHE"] = "off"
@@ -110,6 +116,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--study", help="a larger study folder (for demo-study)")
     parser.add_argument("--reference-src", help="an older checkout's src folder")
     parser.add_argument(
+        "--src", help="a copy of this checkout's src to run (default: the installed pmirl)"
+    )
+    parser.add_argument(
         "--commands", nargs="+", default=["table-4.2", "table-4.1", "demo", "demo-study"]
     )
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
@@ -127,7 +136,8 @@ def main(argv: list[str] | None = None) -> None:
         for variant in variants:
             tag = f"{name}-{variant.replace(' ', '-').replace(',', '')}"
             cmd = command_args(name, args.data, args.study, out / tag)
-            run = timed(cmd, variant_env(variant, cache, args.reference_src), out / f"{tag}.log")
+            env = variant_env(variant, cache, args.reference_src, args.src)
+            run = timed(cmd, env, out / f"{tag}.log")
             rows.append({"command": name, "variant": variant, **run})
             print(
                 f"{name:12s} {variant:20s} {run['wall']:7.1f} s wall {run['cpu']:7.1f} s CPU "
