@@ -14,7 +14,7 @@ from pmirl.population.compare import (
     psis_loo,
     replace_pointwise,
 )
-from pmirl.population.infer import Sampler
+from pmirl.population.infer import Sampler, infer
 
 
 def test_candidates_keep_the_path_module():
@@ -79,3 +79,34 @@ def test_loo_prefers_the_true_module_set(strong_obstacle):
     # the models without the obstacle module lose by more than 2 standard errors
     for name in ("hierarchical (target+path)", "hierarchical (path)"):
         assert table.loc[name, "elpd_diff"] > 2 * table.loc[name, "dse"]
+
+
+@pytest.mark.slow
+def test_refits_are_work_units_with_the_same_result_on_a_cluster(small_population):
+    distributed = pytest.importorskip("distributed")
+    from pmirl import parallel
+
+    data, model, _ = small_population
+    sampler = Sampler(chains=2, warmup=40, draws=40, seed=3)
+    post = infer(data, model, sampler=sampler, warn=False)
+    candidate = Candidate("full", model)
+
+    def run():  # every trial above k = -1: the two highest-k trials are refit exactly
+        return loo_with_refits(
+            candidate, data, sampler, k_threshold=-1.0, max_refits=2, posterior=post
+        )
+
+    here = run()
+    with (
+        distributed.LocalCluster(
+            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+        parallel.cluster(client=client),
+    ):
+        there = run()
+    assert len(here.refit_trials) == 2 and here.refit_trials == there.refit_trials
+    np.testing.assert_array_equal(here.loo["loo_i"].values, there.loo["loo_i"].values)
+    before = psis_loo(post.idata)["loo_i"].values
+    changed = np.flatnonzero(here.loo["loo_i"].values != before)
+    assert sorted(data.trial_labels()[i] for i in changed) == sorted(here.refit_trials)

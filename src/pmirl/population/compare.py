@@ -7,6 +7,9 @@ likelihood); the trials whose Pareto k exceeds ``k_threshold`` (0.7, Vehtari et 
 are refit exactly without that trial (the likelihood weights of its decisions set to 0) and
 their PSIS value is replaced by the exact held-out log predictive density
 ``log mean_s p(y_trial | theta_s)`` over the refit's draws (as :func:`arviz.reloo` does).
+Each refit is a :func:`pmirl.parallel.map_units` work unit seeded from the sampler's seed and
+the trial's label (on the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block, else
+in this process): the same result for any number of workers.
 :func:`compare` runs :func:`arviz.compare` on the results (elpd differences with their paired
 standard errors over trials).
 
@@ -18,6 +21,7 @@ the path module.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -26,6 +30,7 @@ import numpy as np
 from scipy.special import logsumexp
 
 from pmirl.model import ModularModel
+from pmirl.parallel import map_units
 from pmirl.population.data import PopulationData
 from pmirl.population.infer import Posterior, Sampler, infer
 from pmirl.population.model import Priors
@@ -147,19 +152,12 @@ def loo_with_refits(
     k = np.asarray(loo["pareto_k"].values)
     high = [int(i) for i in np.argsort(-k) if k[i] > k_threshold]
     labels = data.trial_labels()
-    exact = {}
-    for i in high[:max_refits]:
-        refit = infer(
-            data,
-            candidate.model,
-            candidate.variant,
-            refit_sampler or sampler,
-            priors,
-            weights=data.without_trials([i]),
-            warn=False,
-        )
-        ll = np.asarray(refit.idata.log_likelihood["actions"].values)[..., i]
-        exact[i] = float(log_predictive_density(ll[..., None])[0])
+    chosen = high[:max_refits]
+    units = {
+        ("refit", labels[i]): (data, candidate, refit_sampler or sampler, priors, i) for i in chosen
+    }
+    done = map_units(refit_trial, units, seed=sampler.seed)
+    exact = {i: done[("refit", labels[i])] for i in chosen}
     return LooResult(
         candidate,
         post,
@@ -168,6 +166,24 @@ def loo_with_refits(
         k,
         [labels[i] for i in high[max_refits:]],
     )
+
+
+def refit_trial(unit: tuple, seed: int) -> float:
+    """The exact held-out ``log mean_s p(y_i | theta_s)`` of trial ``i`` from a refit without
+    it; ``unit = (data, candidate, sampler, priors, i)``, the refit's NUTS seeded by ``seed``
+    (a :func:`pmirl.parallel.map_units` unit of :func:`loo_with_refits`)."""
+    data, candidate, sampler, priors, i = unit
+    refit = infer(
+        data,
+        candidate.model,
+        candidate.variant,
+        dataclasses.replace(sampler, seed=seed % 2**31),
+        priors,
+        weights=data.without_trials([i]),
+        warn=False,
+    )
+    ll = np.asarray(refit.idata.log_likelihood["actions"].values)[..., i]
+    return float(log_predictive_density(ll[..., None])[0])
 
 
 def compare(results: Sequence[LooResult]):

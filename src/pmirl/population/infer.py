@@ -141,11 +141,17 @@ def use_host_devices(n: int) -> None:
     numpyro.set_host_device_count(int(n))
 
 
+_NUMPYRO_LOCK = threading.RLock()
+"""NumPyro's effect handlers live on one process-wide stack: two models traced at once in two
+threads (a threaded Dask worker) would mix their sites, so a process runs one MCMC at a time."""
+
+
 def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
     """Run NUTS on ``pm``; return samples and extra fields grouped by chain."""
-    if sampler.chain_method == "units":
+    if sampler.chain_method == "units":  # each unit takes the lock (run_chain)
         return _chain_units(pm, stacked, sampler)
-    return _mcmc(pm, stacked, sampler, progress)
+    with _NUMPYRO_LOCK:
+        return _mcmc(pm, stacked, sampler, progress)
 
 
 EXTRA_FIELDS = ("diverging", "energy", "num_steps", "adapt_state.step_size", "accept_prob")
@@ -180,11 +186,6 @@ def _mcmc(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
     samples = {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}
     extra = {k: np.asarray(v) for k, v in mcmc.get_extra_fields(group_by_chain=True).items()}
     return samples, extra
-
-
-_NUMPYRO_LOCK = threading.Lock()
-"""NumPyro's effect handlers live on one process-wide stack: two models traced at once in two
-threads (a threaded Dask worker) would mix their sites, so a process runs one chain at a time."""
 
 
 def run_chain(unit: tuple, seed: int) -> tuple[dict, dict]:
