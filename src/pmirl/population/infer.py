@@ -97,12 +97,9 @@ class Sampler:
                 f"chains, warmup and draws must be >= 1, got {self.chains}, {self.warmup}, "
                 f"{self.draws}"
             )
-        if self.chain_method not in CHAIN_METHODS:
-            raise ValueError(
-                f"chain_method must be one of {CHAIN_METHODS}, got {self.chain_method!r}"
-            )
-        if self.init not in INITS:
-            raise ValueError(f"init must be one of {INITS}, got {self.init!r}")
+        for name, choices in (("chain_method", CHAIN_METHODS), ("init", INITS)):
+            if getattr(self, name) not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
         if not 0 < self.target_accept < 1:
             raise ValueError(f"target_accept must lie in (0, 1), got {self.target_accept}")
 
