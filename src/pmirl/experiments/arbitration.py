@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pmirl._checks import check_choice
 from pmirl.arbitration import RULES
 from pmirl.data.io import load_trials
 from pmirl.data.trial import Trial
@@ -52,7 +53,7 @@ from pmirl.navigation.arbitration_study import (
     subject_results,
 )
 from pmirl.navigation.decisions import NavigationConfig, decisions
-from pmirl.navigation.rules import RuleFits
+from pmirl.navigation.rules import RuleFits, settings_from
 from pmirl.navigation.simulate import SAMPLING, trial_hits
 from pmirl.report import (
     fmt,
@@ -146,22 +147,14 @@ class Config:
         self.by = tuple(self.by)
         if self.folds < 2:
             raise ValueError(f"Config: folds must be >= 2, got {self.folds}")
-        if self.sampling not in SAMPLING:
-            raise ValueError(f"Config: sampling must be one of {SAMPLING}, got {self.sampling!r}")
+        check_choice("sampling", self.sampling, SAMPLING, "Config")
         if self.walks_per_trial < 0 or self.n_starts < 1:
             raise ValueError("Config: walks_per_trial must be >= 0 and n_starts >= 1")
 
     @property
     def study(self) -> RuleStudy:
         """How the rules are fitted and compared (:class:`RuleStudy`)."""
-        return RuleStudy(
-            RuleFits.of(self),
-            self.navigation,
-            self.subject_cv,
-            self.walks_per_trial,
-            self.sampling,
-            self.max_steps_factor,
-        )
+        return settings_from(RuleStudy, self, fits=RuleFits.of(self))
 
 
 # ----- figures and tables ------------------------------------------------------------------------

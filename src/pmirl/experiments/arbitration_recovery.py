@@ -44,7 +44,7 @@ from pmirl.navigation.arbitration_study import (
     recovery_summary,
 )
 from pmirl.navigation.decisions import NavigationConfig
-from pmirl.navigation.rules import RuleFits
+from pmirl.navigation.rules import RuleFits, settings_from
 
 STEM = "arbitration-recovery"
 RECOVERY_COLUMNS = ("rule", "dataset", "parameter", "true", "fitted")
@@ -98,15 +98,7 @@ class Config:
     @property
     def recovery(self) -> RuleRecovery:
         """How the data sets are made and fitted (:class:`RuleRecovery`)."""
-        return RuleRecovery(
-            RuleFits.of(self),
-            self.navigation,
-            self.n_trials,
-            self.n_subjects,
-            self.max_steps,
-            self.truth,
-            self.tie_se,
-        )
+        return settings_from(RuleRecovery, self, fits=RuleFits.of(self))
 
 
 def plot_confusion(result: dict, path: Path, dpi: int) -> Path:

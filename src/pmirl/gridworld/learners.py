@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pmirl._checks import check_choice
 from pmirl.bayesian_irl import BayesianIRL
 from pmirl.features import Demonstrations
 from pmirl.fitting import fit
@@ -94,14 +95,8 @@ class GridLearning:
                 f"{self._name}: {self.n_modules} x {self.n_objects} objects do not fit on a "
                 f"{self.size}x{self.size} grid"
             )
-        if self.expert not in EXPERT_POLICIES:
-            raise ValueError(
-                f"{self._name}: expert must be one of {EXPERT_POLICIES}, got {self.expert}"
-            )
-        if self.expert_ties not in EXPERT_TIES:
-            raise ValueError(
-                f"{self._name}: expert_ties must be one of {EXPERT_TIES}, got {self.expert_ties}"
-            )
+        check_choice("expert", self.expert, EXPERT_POLICIES, self._name)
+        check_choice("expert_ties", self.expert_ties, EXPERT_TIES, self._name)
         if not self.expert_eta > 0:
             raise ValueError(f"{self._name}: expert_eta must be positive, got {self.expert_eta}")
         if not self.modular_reward_bound > 0:

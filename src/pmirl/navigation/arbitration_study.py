@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pmirl._checks import check_choice
 from pmirl.data.trial import Trial
 from pmirl.fitting import FitResult
 from pmirl.model import ModularModel
@@ -61,8 +62,7 @@ class RuleStudy:
     max_steps_factor: float = 2.0
 
     def __post_init__(self) -> None:
-        if self.sampling not in SAMPLING:
-            raise ValueError(f"sampling must be one of {SAMPLING}, got {self.sampling!r}")
+        check_choice("sampling", self.sampling, SAMPLING, "RuleStudy")
         if self.walks_per_trial < 0:
             raise ValueError(f"walks_per_trial must be >= 0, got {self.walks_per_trial}")
 
