@@ -47,9 +47,9 @@ def chain_speed(config: Config, sample_counts: list[int], chains: int) -> list[l
         for c in range(chains):
             demos = expert_samples(config, layout, n, seed=c)
             res = fit_birl(config, mdp, demos, seed=c)
-            per_k.append(1000.0 * res["chain_time_s"] / config.birl_steps)
+            per_k.append(1000.0 * res["chain_time_s"] / config.birl_walk.n_steps)
             acc.append(res["acceptance_rate"])
-            solves.append(1000.0 * res["n_policy_solves"] / config.birl_steps)
+            solves.append(1000.0 * res["n_policy_solves"] / config.birl_walk.n_steps)
         rows.append(
             [
                 str(n),
@@ -111,10 +111,11 @@ def main() -> None:
     args = parser.parse_args()
 
     config = Config()
+    walk = config.birl_walk
     print(
-        f"PolicyWalk on a {config.size}x{config.size} grid: {config.birl_steps} steps, "
-        f"alpha={config.birl_alpha}, r_max={config.birl_r_max}, delta={config.birl_delta}, "
-        f"prior scale={config.birl_prior_scale}, gamma={config.birl_gamma}\n"
+        f"PolicyWalk on a {config.size}x{config.size} grid: {walk.n_steps} steps, "
+        f"alpha={walk.alpha}, r_max={walk.r_max}, delta={walk.delta}, "
+        f"prior scale={walk.prior_scale}, gamma={config.birl_gamma}\n"
     )
     print(
         markdown_table(

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from pmirl.bayesian_irl import PolicyWalkSettings
 from pmirl.experiments.figure_4_2 import CSV_COLUMNS, METHODS, Config, run
 from pmirl.gridworld.layout import expert_demonstrations, grid_features, true_q
 from pmirl.gridworld.learners import (
@@ -30,8 +31,7 @@ TINY = dict(
     discounts=(0.9, 0.7),
     sample_sizes=(5, 25),
     n_repetitions=2,
-    birl_steps=2000,
-    birl_burn_in=500,
+    birl_walk=dict(n_steps=2000, burn_in=500, alpha=20.0),
     modular_free_starts=2,
 )
 
@@ -123,8 +123,7 @@ def test_birl_agreement_grows_with_samples():
         n_objects=2,
         rewards=(1.0, -1.0),
         discounts=(0.9, 0.7),
-        birl_steps=4000,
-        birl_burn_in=1000,
+        birl_walk=PolicyWalkSettings(n_steps=4000, burn_in=1000, alpha=20.0),
     )
     mdp = birl_mdp(config)
     few, many = [], []
@@ -202,7 +201,7 @@ def test_derived_seed_is_keyed_by_value():
         (dict(sample_sizes=(0, 5)), "sample sizes"),
         (dict(methods=("modular_fixed", "maxent")), "unknown method"),
         (dict(expert_ties="first"), "expert_ties"),
-        (dict(birl_burn_in=30_000), "birl_burn_in"),
+        (dict(birl_walk=dict(n_steps=20_000, burn_in=30_000)), "birl_walk.burn_in"),
         (dict(size=3), "do not fit"),
     ],
 )

@@ -39,7 +39,7 @@ Conventions and choices (all in :class:`Config`):
   ``modular_reward_bound`` (default 1000): with a tight bound (3 or 10) the maximiser sits in a
   corner of the box and its reward *ratios* are distorted (agreement stalls at 0.91-0.94 even
   with all states observed); with 1000 it reaches 1.0.
-- BIRL's confidence ``birl_alpha = 20``: with alpha = 1 the posterior hardly feels a
+- BIRL's confidence ``birl_walk.alpha = 20``: with alpha = 1 the posterior hardly feels a
   deterministic expert (acceptance 0.8-0.9, agreement 0.8 at 400 samples); 20 to 50 give
   0.99-1.0 at 400 samples. Chains of 20,000 steps with 5,000 burn-in: the log posterior
   plateaus after 5,000-10,000 steps at 100 samples, and 80,000-step chains give the same

@@ -12,12 +12,12 @@ timings.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from pmirl._checks import check_choice
-from pmirl.bayesian_irl import BayesianIRL
+from pmirl.bayesian_irl import BayesianIRL, PolicyWalkSettings
 from pmirl.features import Demonstrations
 from pmirl.fitting import fit
 from pmirl.gridworld.layout import EXPERT_POLICIES, GridLayout, grid_features, random_layout
@@ -29,7 +29,11 @@ from pmirl.modules import Module
 from pmirl.objective import Objective
 
 EXPERT_TIES = ("random", "lowest")
-_BIRL_SETTINGS = ("burn_in", "delta", "r_max", "alpha", "prior_scale")
+
+
+def figure_walk() -> PolicyWalkSettings:
+    """Figure 4.2's PolicyWalk: 20,000 steps, 5,000 burn-in, confidence 20 (see the experiment)."""
+    return PolicyWalkSettings(n_steps=20_000, burn_in=5_000, alpha=20.0)
 
 
 @dataclass
@@ -49,12 +53,9 @@ class GridLearning:
         modular_free_starts: L-BFGS starts of the free-discount fit (non-concave).
         modular_fixed_starts: L-BFGS starts of the fixed-discount fit (concave: 1 suffices).
         birl_gamma: discount of Bayesian IRL's MDP.
-        birl_steps: PolicyWalk chain length (proposals).
-        birl_burn_in: steps discarded before the posterior mean is taken.
-        birl_delta: reward grid step and proposal size.
-        birl_r_max: rewards lie in ``[-r_max, r_max]``.
-        birl_alpha: the expert confidence Bayesian IRL assumes.
-        birl_prior_scale: Laplace prior scale (None: flat).
+        birl_walk: Bayesian IRL's sampler (:class:`pmirl.bayesian_irl.PolicyWalkSettings`: chain
+            length, burn-in, thinning, reward grid step and bound, the expert confidence it
+            assumes, Laplace prior scale); a dict of its fields is accepted.
         mce_gamma: discount of MCE IRL's MDP (the same dynamics as Bayesian IRL's).
         mce_l2: precision of MCE IRL's Gaussian prior on the state rewards.
     """
@@ -71,12 +72,7 @@ class GridLearning:
     modular_free_starts: int = 4
     modular_fixed_starts: int = 1
     birl_gamma: float = 0.9
-    birl_steps: int = 20_000
-    birl_burn_in: int = 5_000
-    birl_delta: float = 0.1
-    birl_r_max: float = 1.0
-    birl_alpha: float = 20.0
-    birl_prior_scale: float | None = 1.0
+    birl_walk: PolicyWalkSettings = field(default_factory=figure_walk)
     mce_gamma: float = 0.9
     mce_l2: float = 0.1
 
@@ -113,10 +109,13 @@ class GridLearning:
                 f"{self._name}: need 0 <= mce_gamma < 1 and mce_l2 > 0, got {self.mce_gamma}, "
                 f"{self.mce_l2}"
             )
-        if not 0 <= self.birl_burn_in < self.birl_steps:
+        if isinstance(self.birl_walk, dict):
+            self.birl_walk = PolicyWalkSettings(**self.birl_walk)
+        walk = self.birl_walk
+        if not 0 <= walk.burn_in < walk.n_steps:
             raise ValueError(
-                f"{self._name}: need 0 <= birl_burn_in < birl_steps, got {self.birl_burn_in}, "
-                f"{self.birl_steps}"
+                f"{self._name}: need 0 <= birl_walk.burn_in < birl_walk.n_steps, got "
+                f"{walk.burn_in}, {walk.n_steps}"
             )
 
     @property
@@ -132,9 +131,8 @@ class GridLearning:
         return self.size * self.size
 
     def birl(self, seed: int) -> BayesianIRL:
-        """The Bayesian IRL estimator of the ``birl_*`` settings."""
-        options = {name: getattr(self, f"birl_{name}") for name in _BIRL_SETTINGS}
-        return BayesianIRL(n_steps=self.birl_steps, random_state=seed, **options)
+        """The Bayesian IRL estimator of the ``birl_walk`` settings."""
+        return BayesianIRL(**asdict(self.birl_walk), random_state=seed)
 
 
 def derived_seed(*keys: int) -> int:
