@@ -34,6 +34,7 @@ def test_rows_have_every_rule_grouping_and_score(tiny):
         assert set(arbitration.ROW_COLUMNS) <= set(r)
         assert np.isfinite(r["cv_log_likelihood"]) and r["cv_log_likelihood"] < 0
         assert r["n_trials"] == 6 and r["targets_hit_per_trial"] >= 0
+        assert r["loo_elpd"] is None and r["loo_elpd_se_vs_sum"] is None  # loo off by default
     sums = [r for r in rows if r["rule"] == "sum"]
     assert all(r["cv_log_likelihood_vs_sum"] == 0 for r in sums)
     # per subject: two subjects' parameters count twice

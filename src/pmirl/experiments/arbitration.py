@@ -17,7 +17,11 @@ Scores per task, rule and grouping:
   (:func:`pmirl.population.compare.paired_difference`, ``sqrt(T var(d_t))``);
 - the cross-validated angular difference between the human's and the agent's chosen action;
 - the walking agent of each rule on every human scene (:func:`pmirl.navigation.simulate.agent_walks`
-  with the fit of the row's grouping): targets and obstacles hit per trial, beside the humans'.
+  with the fit of the row's grouping): targets and obstacles hit per trial, beside the humans';
+- with ``loo=True`` (needs the ``bayes`` extra), PSIS-LOO over trials of each rule's pooled
+  population posterior (:func:`pmirl.navigation.arbitration_study.loo_rules`): elpd, its
+  difference to the sum with the paired SE, the largest Pareto k and the count above 0.7, the
+  R-hat (the hard schedule is skipped: NUTS needs a gradient; per-subject rows: None).
 
 Fits (:mod:`pmirl.navigation.rules`): multi-start L-BFGS-B for the differentiable rules, each
 also started from the sum's optimum mapped into the rule, so that the state-dependent weights
@@ -46,15 +50,19 @@ from pmirl.data.io import load_trials
 from pmirl.data.trial import Trial
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.arbitration_study import (
+    LOO_COLUMNS,
     RuleStudy,
+    bayes_missing,
     hit_columns,
     human_records,
+    loo_rules,
     pooled_results,
     subject_results,
 )
 from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.navigation.rules import RuleFits, settings_from
 from pmirl.navigation.simulate import SAMPLING, trial_hits
+from pmirl.population.data import groups_from_trials
 from pmirl.report import (
     fmt,
     markdown_table,
@@ -85,6 +93,7 @@ ROW_COLUMNS = (
     "targets_hit_per_trial",
     "obstacles_hit_per_trial",
     "reached_end_share",
+    *LOO_COLUMNS,
 )
 RULE_COLORS = {
     "human": "black",
@@ -113,7 +122,9 @@ class Config:
         walks_per_trial: walks per human trial and rule (softmax sampling; greedy: 1).
         sampling: the agents' action choice, ``"softmax"`` or ``"greedy"``.
         max_steps_factor: a walk stops after this many times the human's steps.
-        seed: master seed (folds, fits, walks).
+        loo: PSIS-LOO of each rule's pooled posterior (NUTS; slow: off by default).
+        loo_chains / loo_warmup / loo_draws: its NUTS chains, adaptation steps and draws.
+        seed: master seed (folds, fits, walks, NUTS).
         dpi: resolution of the PNGs.
     """
 
@@ -132,6 +143,10 @@ class Config:
     walks_per_trial: int = 2
     sampling: str = "softmax"
     max_steps_factor: float = 2.0
+    loo: bool = False
+    loo_chains: int = 2
+    loo_warmup: int = 300
+    loo_draws: int = 300
     seed: int = 0
     dpi: int = 120
 
@@ -150,6 +165,17 @@ class Config:
         check_choice("sampling", self.sampling, SAMPLING, "Config")
         if self.walks_per_trial < 0 or self.n_starts < 1:
             raise ValueError("Config: walks_per_trial must be >= 0 and n_starts >= 1")
+        if self.loo and bayes_missing():
+            raise ValueError(f"Config: loo=True needs NumPyro and ArviZ: {bayes_missing()}")
+        if self.loo:
+            self.sampler  # noqa: B018 - validates the NUTS settings now, not after the fits
+
+    @property
+    def sampler(self):
+        """The NUTS settings of PSIS-LOO (:class:`pmirl.population.infer.Sampler`)."""
+        from pmirl.population.infer import Sampler
+
+        return Sampler(self.loo_chains, self.loo_warmup, self.loo_draws, seed=self.seed)
 
     @property
     def study(self) -> RuleStudy:
@@ -267,6 +293,17 @@ def plot_scene(human: Trial, walks: dict[str, Trial], path: Path, dpi: int) -> P
     return path
 
 
+def _loo_cells(r: dict) -> list[str]:
+    """The PSIS-LOO cells of a row (empty where not computed)."""
+    if r.get("loo_elpd") is None:
+        return ["", "", ""]
+    return [
+        f"{fmt(r['loo_elpd'], 1)} ({fmt(r['loo_elpd_se'], 1)})",
+        f"{fmt(r['loo_elpd_vs_sum'], 1)} ({fmt(r['loo_elpd_se_vs_sum'], 1)})",
+        f"{fmt(r['loo_pareto_k_max'], 2)} ({r['loo_pareto_k_over_0_7']})",
+    ]
+
+
 def markdown(rows: list[dict], human: dict) -> str:
     """The rows as a Markdown table, with the humans' hits per task."""
     header = [
@@ -282,6 +319,9 @@ def markdown(rows: list[dict], human: dict) -> str:
         "CV angle",
         "targets/trial",
         "obstacles/trial",
+        "LOO elpd (SE)",
+        "LOO - sum (SE)",
+        "max k (> 0.7)",
     ]
     body = [
         [
@@ -297,6 +337,7 @@ def markdown(rows: list[dict], human: dict) -> str:
             fmt(r["cv_angular_difference_deg"], 1),
             fmt(r["targets_hit_per_trial"]),
             fmt(r["obstacles_hit_per_trial"]),
+            *_loo_cells(r),
         ]
         for r in rows
     ]
@@ -314,6 +355,9 @@ def markdown(rows: list[dict], human: dict) -> str:
             "",
             fmt(h["targets_hit_per_trial"]),
             fmt(h["obstacles_hit_per_trial"]),
+            "",
+            "",
+            "",
         ]
         for t, h in sorted(human.items())
     ]
@@ -377,6 +421,7 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
                 if by in config.by:
                     r, f, w = runner(task, humans, data, config.study, seed, advance)
                     rows, fits, walks = rows + r, fits + f, walks + w
+            _add_loo(config, rows, task, humans, data)
     files = _write(config, out, rows, human, fits, walks)
     summary = {
         "settings": {**to_jsonable(dataclasses.asdict(config)), "read": report.to_dict()},
@@ -390,6 +435,18 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
     files["json"] = write_json(out / f"{STEM}.json", to_jsonable(summary))
     summary["files"]["json"] = str(files["json"])
     return ExperimentResult("arbitration", summary, files)
+
+
+def _add_loo(config: Config, rows: list[dict], task: int, humans, data) -> None:
+    """Fill the task's rows' :data:`LOO_COLUMNS` (pooled rows with ``config.loo``; else None)."""
+    mine = [r for r in rows if r["task"] == task]
+    loo = {}
+    if config.loo and "pooled" in config.by:
+        loo = loo_rules(data.demos, groups_from_trials(humans), config.rules, config.sampler)
+    for r in mine:
+        r.update(loo.get(r["rule"], {}) if r["by"] == "pooled" else {})
+        for column in LOO_COLUMNS:
+            r.setdefault(column, None)
 
 
 def _progress(total: int, enabled: bool):

@@ -343,6 +343,14 @@ register(
             Option("folds", int, "Cross-validation folds over trials.", 5),
             Option("rules", list[str], "Rules to compare (repeatable; default all)."),
             Option("subject_cv", bool, "Cross-validate the per-subject fits too.", True),
+            Option("loo", bool, "PSIS-LOO per rule by NUTS (slow; needs the bayes extra).", False),
+            Option(
+                "loo_draws",
+                int,
+                "NUTS draws (and as many warmup steps) per chain of --loo.",
+                300,
+                fields=lambda n: {"loo_draws": n, "loo_warmup": n},
+            ),
             Option(
                 "quick",
                 bool,

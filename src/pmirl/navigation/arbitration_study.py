@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -468,4 +469,92 @@ def recovery_summary(rows: list[dict]) -> list[dict]:
                 "rmse": float(np.sqrt(np.mean((fitted - true) ** 2))),
             }
         )
+    return out
+
+
+# ----- PSIS-LOO per rule -------------------------------------------------------------------------
+
+
+NOT_SAMPLED = {
+    "schedule-hard": "not sampled: piecewise constant in its urgencies (no gradient for NUTS)"
+}
+"""Rules PSIS-LOO skips, with the reason recorded in their rows."""
+LOO_COLUMNS = (
+    "loo_elpd",
+    "loo_elpd_se",
+    "loo_elpd_vs_sum",
+    "loo_elpd_se_vs_sum",
+    "loo_pareto_k_max",
+    "loo_pareto_k_over_0_7",
+    "loo_r_hat_max",
+    "loo_divergences",
+    "loo_note",
+)
+
+
+def bayes_missing() -> str | None:
+    """Why PSIS-LOO cannot run here (NumPyro or ArviZ not importable), or None."""
+    import importlib.util
+
+    missing = [m for m in ("numpyro", "arviz") if importlib.util.find_spec(m) is None]
+    if not missing:
+        return None
+    return f"{' and '.join(missing)} not installed: pip install 'pmirl[bayes]' for PSIS-LOO"
+
+
+def _loo_of(data, rule: str, sampler) -> dict:
+    """The pooled posterior of ``rule`` on ``data`` and its PSIS-LOO over trials."""
+    from pmirl.population.compare import psis_loo
+    from pmirl.population.infer import infer
+
+    post = infer(data, rule_model(rule), "pooled", sampler, warn=False)
+    with warnings.catch_warnings():  # ArviZ's high-k warning: k is reported in the row
+        warnings.filterwarnings("ignore", "Estimated shape parameter of Pareto", UserWarning)
+        loo = psis_loo(post.idata)
+    k = np.asarray(loo["pareto_k"].values, dtype=np.float64)
+    return {
+        "pointwise": np.asarray(loo["loo_i"].values, dtype=np.float64),
+        "loo_elpd": float(loo["elpd_loo"]),
+        "loo_elpd_se": float(loo["se"]),
+        "loo_pareto_k_max": float(np.max(k)),
+        "loo_pareto_k_over_0_7": int((k > 0.7).sum()),
+        "loo_r_hat_max": post.diagnostics["r_hat_max"],
+        "loo_divergences": post.diagnostics["divergences"],
+        "loo_note": "; ".join(post.diagnostics["problems"]),
+    }
+
+
+def loo_rules(demos, groups, rules: Sequence[str], sampler) -> dict[str, dict]:
+    """PSIS-LOO over trials of each rule's pooled population model (one task's decisions).
+
+    Each rule that NUTS can sample (not :data:`NOT_SAMPLED`) is sampled with
+    :func:`pmirl.population.infer.infer` (``variant="pooled"``: one parameter vector for all
+    subjects, eq. 2.5 as the likelihood) and scored by :func:`pmirl.population.compare.psis_loo`
+    (leave one trial out). Its difference to the sum is the paired sum of per-trial elpd
+    differences with the standard error ``sqrt(T var(d_t))`` (as :func:`arviz.compare`).
+
+    Args:
+        demos: the task's decisions (:attr:`pmirl.navigation.decisions.NavigationData.demos`).
+        groups: subject -> group (or None), as :func:`pmirl.population.data.population_data`.
+        rules: the rules (``"sum"`` is always scored: the reference).
+        sampler: NUTS settings (:class:`pmirl.population.infer.Sampler`).
+
+    Returns:
+        Per rule the :data:`LOO_COLUMNS` (None where not computed; ``loo_note`` says why, or
+        lists the sampler's diagnostic problems).
+    """
+    from pmirl.population.data import population_data
+
+    data = population_data(demos, groups)
+    sampled = [r for r in dict.fromkeys(("sum", *rules)) if r not in NOT_SAMPLED]
+    done = {r: _loo_of(data, r, sampler) for r in sampled}
+    out = {}
+    for rule in rules:
+        if rule not in done:
+            out[rule] = {**dict.fromkeys(LOO_COLUMNS), "loo_note": NOT_SAMPLED[rule]}
+            continue
+        diff = paired_difference(done[rule]["pointwise"], done["sum"]["pointwise"])
+        out[rule] = {k: v for k, v in done[rule].items() if k != "pointwise"}
+        out[rule]["loo_elpd_vs_sum"] = diff["difference"]
+        out[rule]["loo_elpd_se_vs_sum"] = diff["se"] if rule != "sum" else 0.0
     return out
