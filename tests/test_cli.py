@@ -4,6 +4,7 @@ import csv
 import json
 
 import pytest
+from _cluster import local_cluster
 from typer.testing import CliRunner
 
 from pmirl.cli import app
@@ -192,13 +193,10 @@ def test_every_command_that_fits_more_than_one_model_takes_a_dask_cluster(path):
 
 
 def test_fit_on_a_dask_scheduler_equals_in_process(study, tmp_path):
-    distributed = pytest.importorskip("distributed")
     args = ["fit", str(study / "vr-walking"), "--by", "trial", "--method", "lbfgs", "--quiet"]
     here = runner.invoke(app, [*args, "--out", str(tmp_path / "here.json")])
     assert here.exit_code == 0, here.output
-    with distributed.LocalCluster(
-        processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
-    ) as cluster:
+    with local_cluster() as cluster:
         there = runner.invoke(
             app,
             [

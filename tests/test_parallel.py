@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from _cluster import local_cluster, on_local_cluster, untimed
 from test_fit import MODULES, simulated
 
 distributed = pytest.importorskip("distributed")
@@ -104,21 +105,10 @@ def test_evaluate_study_on_a_dask_scheduler_equals_in_process():
     fast = {"n_starts": 1}
     settings = EvalSettings(2, method="lbfgs", importance=False, options=fast, cv_options=fast)
     here = evaluate_study(trials, settings=settings)
-    with distributed.LocalCluster(
-        processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
-    ) as cluster:
+    with local_cluster() as cluster:
         there = evaluate_study(trials, settings=settings, scheduler=cluster.scheduler_address)
     assert list(there["tasks"]) == ["2", "3"]
     assert untimed(there["tasks"]) == untimed(here["tasks"])
-
-
-def untimed(tree):
-    """``tree`` without its wall-clock times (the only thing allowed to differ)."""
-    if isinstance(tree, dict):
-        return {k: untimed(v) for k, v in tree.items() if "time" not in k}
-    if isinstance(tree, list):
-        return [untimed(v) for v in tree]
-    return tree
 
 
 def test_map_units_runs_in_this_process_by_default_and_in_a_one_worker_block():
@@ -156,12 +146,7 @@ def test_study_loops_in_a_cluster_block_equal_serial():
         )
 
     here = run_all()
-    with (
-        distributed.LocalCluster(
-            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
-        ) as local,
-        parallel.cluster(scheduler=local.scheduler_address) as client,
-    ):
+    with on_local_cluster() as client:
         assert parallel.active_client() is client
         with distributed.get_task_stream(client) as stream:
             there = run_all()

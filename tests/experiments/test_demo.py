@@ -8,6 +8,7 @@ import shutil
 
 import numpy as np
 import pytest
+from _cluster import untimed
 
 from pmirl.data.io import read_trials
 from pmirl.experiments.demo import (
@@ -170,16 +171,7 @@ def test_quick_demo_on_two_worker_processes_is_the_same(quick_demo, tmp_path):
     out, here = quick_demo
     with parallel.cluster(workers=2):
         there = run(Config(quick=True, seed=1), tmp_path, progress=False)
-    assert _untimed(there["evaluation"]) == _untimed(here["evaluation"])
-    assert _untimed(there["fits"]) == _untimed(here["fits"])
+    assert untimed(there["evaluation"]) == untimed(here["evaluation"])
+    assert untimed(there["fits"]) == untimed(here["fits"])
     for name in ("figure-4.4/figure-4.4.csv", "figure-4.5/figure-4.5.csv"):
         assert (tmp_path / name).read_text() == (out / name).read_text()
-
-
-def _untimed(tree):
-    """``tree`` without its wall-clock times (the only thing allowed to differ)."""
-    if isinstance(tree, dict):
-        return {k: _untimed(v) for k, v in tree.items() if "time" not in k}
-    if isinstance(tree, list):
-        return [_untimed(v) for v in tree]
-    return tree

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from _cluster import on_local_cluster
 from matplotlib.container import BarContainer
 from scipy.stats import t as student_t
 
@@ -135,16 +136,8 @@ def test_config_and_missing_data(tmp_path, study):
 
 def test_on_a_dask_cluster_the_fits_are_the_same(tiny_run, study, tmp_path):
     """Every trial and subject fit is a work unit: on a 2-worker cluster the same files."""
-    distributed = pytest.importorskip("distributed")
-    from pmirl import parallel
-
     out, config, _ = tiny_run
-    with (
-        distributed.LocalCluster(
-            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
-        ) as local,
-        parallel.cluster(scheduler=local.scheduler_address),
-    ):
+    with on_local_cluster():
         run(config, tmp_path, progress=False, trials=study[0])
     for name in ("figure-4.7.csv", "figure-4.7-trials.csv", "figure-4.7-between.csv"):
         assert (tmp_path / name).read_text() == (out / name).read_text()

@@ -6,6 +6,7 @@ import csv
 import json
 
 import pytest
+from _cluster import on_local_cluster
 from scipy.stats import norm
 
 from pmirl.experiments.recovery import FIT_COLUMNS, SUMMARY_COLUMNS, Config, run
@@ -91,16 +92,8 @@ def test_config_rejects_bad_settings(kwargs, match):
 
 def test_on_a_dask_cluster_the_fits_are_the_same(small_run, tmp_path):
     """Every subject x task fit is a work unit: on a 2-worker cluster the same numbers."""
-    distributed = pytest.importorskip("distributed")
-    from pmirl import parallel
-
     out, _ = small_run
-    with (
-        distributed.LocalCluster(
-            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
-        ) as local,
-        parallel.cluster(scheduler=local.scheduler_address),
-    ):
+    with on_local_cluster():
         run(Config(**SMALL), tmp_path, progress=False)
     assert (tmp_path / "recovery.csv").read_text() == (out / "recovery.csv").read_text()
     with (

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from _cluster import on_local_cluster
 from _population import jittered_thetas, synthetic_model, synthetic_population
 
 from pmirl.population.compare import (
@@ -83,8 +84,6 @@ def test_loo_prefers_the_true_module_set(strong_obstacle):
 
 @pytest.mark.slow
 def test_refits_are_work_units_with_the_same_result_on_a_cluster(small_population):
-    distributed = pytest.importorskip("distributed")
-    from pmirl import parallel
 
     data, model, _ = small_population
     sampler = Sampler(chains=2, warmup=40, draws=40, seed=3)
@@ -97,13 +96,7 @@ def test_refits_are_work_units_with_the_same_result_on_a_cluster(small_populatio
         )
 
     here = run()
-    with (
-        distributed.LocalCluster(
-            processes=False, n_workers=2, threads_per_worker=1, dashboard_address=None
-        ) as cluster,
-        distributed.Client(cluster) as client,
-        parallel.cluster(client=client),
-    ):
+    with on_local_cluster():
         there = run()
     assert len(here.refit_trials) == 2 and here.refit_trials == there.refit_trials
     np.testing.assert_array_equal(here.loo["loo_i"].values, there.loo["loo_i"].values)
