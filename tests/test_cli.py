@@ -4,6 +4,7 @@ import csv
 import json
 
 import pytest
+from _cli import commands
 from _cluster import local_cluster
 from typer.testing import CliRunner
 
@@ -165,17 +166,6 @@ def test_experiment_on_a_missing_folder_is_a_clear_error(tmp_path):
         assert "error" in result.output and "nowhere" in result.output
 
 
-def _leaves(group=None, path=()):
-    import typer
-
-    group = group or typer.main.get_command(app)
-    for name, command in sorted(group.commands.items()):
-        if hasattr(command, "commands"):
-            yield from _leaves(command, (*path, name))
-        else:
-            yield (*path, name), command
-
-
 def _fits_many() -> list[tuple[str, ...]]:
     """Every command that fits more than one model: fit, evaluate, demo, infer, compare and each
     registry experiment marked ``many_fits``."""
@@ -188,7 +178,7 @@ def _fits_many() -> list[tuple[str, ...]]:
 
 @pytest.mark.parametrize("path", _fits_many(), ids=" ".join)
 def test_every_command_that_fits_more_than_one_model_takes_a_dask_cluster(path):
-    options = {o for p in dict(_leaves())[path].params for o in p.opts}
+    options = {o for p in dict(commands())[path].params for o in p.opts}
     assert {"--scheduler", "--workers"} <= options
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
+from _cli import commands
 from typer.testing import CliRunner
 
 from pmirl.cli import app
@@ -23,16 +23,6 @@ DETERMINISTIC = {"figure-4.1"}
 def text(result) -> str:
     """Output with rich's panel borders and line wrapping removed."""
     return " ".join(result.output.replace("│", " ").replace("╭", " ").replace("╰", " ").split())
-
-
-def commands(group=None, path=()):
-    """Every leaf command of the CLI as its argument path, e.g. ``("reproduce", "table-4.1")``."""
-    group = group or typer.main.get_command(app)
-    for name, command in sorted(group.commands.items()):
-        if hasattr(command, "commands"):
-            yield from commands(command, (*path, name))
-        else:
-            yield (*path, name), command
 
 
 ALL = list(commands())
