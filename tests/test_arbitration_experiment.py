@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pmirl.experiments import arbitration
+from pmirl.navigation.rules import RuleFits
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +18,9 @@ def tiny(tmp_path_factory):
     root = tmp_path_factory.mktemp("arbitration")
     paths = simulate_to_folder((4,), 2, 3, 7, root / "synthetic", max_steps=60)
     config = arbitration.Config(
-        data=paths["vr_walking"], folds=2, n_starts=1, cmaes_evaluations=300, walks_per_trial=1
+        data=paths["vr_walking"],
+        fits=RuleFits(folds=2, n_starts=1, cmaes_evaluations=300),
+        walks_per_trial=1,
     )
     result = arbitration.run(config, root / "out", progress=False)
     assert result.files["json"] == root / "out" / "arbitration.json"
@@ -63,6 +66,8 @@ def test_outputs_are_written(tiny):
 
 def test_config_errors():
     with pytest.raises(ValueError, match="unknown rule"):
-        arbitration.Config(data=".", rules=("max",))
+        arbitration.Config(data=".", fits=RuleFits(rules=("max",)))
     with pytest.raises(ValueError, match="folds"):
-        arbitration.Config(data=".", folds=1)
+        arbitration.Config(data=".", fits=RuleFits(folds=1))
+    only = arbitration.Config(data=".", fits=RuleFits(rules=("schedule",)))
+    assert only.rules == ("sum", "schedule")  # the reference is always compared

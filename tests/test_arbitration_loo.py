@@ -8,8 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from pmirl.experiments import arbitration
+from pmirl.experiments import arbitration, registry
 from pmirl.navigation import arbitration_study
+from pmirl.navigation.rules import RuleFits
+from pmirl.population.infer import Sampler
 
 
 @pytest.fixture(scope="module")
@@ -22,17 +24,11 @@ def with_loo(tmp_path_factory):
     paths = simulate_to_folder((4,), 2, 3, 11, root / "synthetic", max_steps=60)
     config = arbitration.Config(
         data=paths["vr_walking"],
-        rules=("sum", "schedule-hard", "state-weights"),
+        fits=RuleFits(("sum", "schedule-hard", "state-weights"), 2, 1, 200),
         by=("pooled", "subject"),
         subject_cv=False,
-        folds=2,
-        n_starts=1,
-        cmaes_evaluations=200,
         walks_per_trial=0,
-        loo=True,
-        loo_chains=2,
-        loo_warmup=60,
-        loo_draws=60,
+        loo=Sampler(chains=2, warmup=60, draws=60),
     )
     result = arbitration.run(config, root / "out", progress=False)
     return result.summary, root / "out"
@@ -74,12 +70,21 @@ def test_loo_needs_the_bayes_extra(monkeypatch):
     )
     assert "pmirl[bayes]" in arbitration_study.bayes_missing()
     with pytest.raises(ValueError, match=r"numpyro not installed.*pmirl\[bayes\]"):
-        arbitration.Config(data=".", loo=True)
-    arbitration.Config(data=".", loo=False)  # off: nothing needed
+        arbitration.Config(data=".", loo=Sampler(chains=2))
+    arbitration.Config(data=".", loo=None)  # off: nothing needed
 
 
-def test_loo_sampler_settings_are_checked_before_the_fits():
+def test_the_loo_options_map_onto_the_nested_sampler():
     pytest.importorskip("numpyro")
-    with pytest.raises(ValueError, match="draws"):
-        arbitration.Config(data=".", loo=True, loo_draws=0)
-    assert arbitration.Config(data=".", loo=True, loo_chains=3).sampler.chains == 3
+    pytest.importorskip("arviz")
+    entry = registry.get("arbitration")
+    off = entry.config_from_options(data=".", loo=False, seed=5)
+    assert off.loo is None
+    on = entry.config_from_options(data=".", loo=True, loo_draws=50, seed=5)
+    assert (on.loo.chains, on.loo.warmup, on.loo.draws) == (2, 50, 50)
+    assert on.loo.seed == 5  # the master seed seeds the chains
+    assert entry.config_from_options(data=".", loo=True).loo.draws == registry.LOO_DRAWS
+    with pytest.raises(ValueError, match="draws"):  # checked before any fit
+        entry.config_from_options(data=".", loo=True, loo_draws=0)
+    with pytest.raises(ValueError, match="give loo before setting loo.draws"):
+        entry.config_from_options(data=".", loo=False, loo_draws=50)

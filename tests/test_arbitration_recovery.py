@@ -10,17 +10,15 @@ import pytest
 from pmirl.arbitration import RULES
 from pmirl.experiments import arbitration_recovery as recovery
 from pmirl.navigation.arbitration_study import confusion, parsimonious_winner, true_theta
-from pmirl.navigation.rules import rule_model
+from pmirl.navigation.rules import RuleFits, rule_model
+from pmirl.navigation.synthetic import StudySize
 
 
 def test_reduced_recovery_writes_a_confusion_matrix(tmp_path):
     config = recovery.Config(
-        rules=("sum", "state-weights"),
         n_datasets=1,
-        n_trials=4,
-        max_steps=40,
-        folds=2,
-        n_starts=1,
+        size=StudySize(n_subjects=4, n_trials=4, max_steps=40),
+        fits=RuleFits(("sum", "state-weights"), folds=2, n_starts=1),
     )
     result = recovery.run(config, tmp_path, progress=False)
     saved = json.loads((tmp_path / "confusion.json").read_text())
@@ -65,9 +63,11 @@ def test_confusion_counts_winners_per_generating_rule():
 
 def test_config_errors():
     with pytest.raises(ValueError, match="include 'sum'"):
-        recovery.Config(rules=("schedule",))
+        recovery.Config(fits=RuleFits(rules=("schedule",)))
     with pytest.raises(ValueError, match="folds"):
-        recovery.Config(n_trials=2, folds=4)
+        recovery.Config(size=StudySize(n_trials=2), fits=RuleFits(folds=4))
+    with pytest.raises(ValueError, match="n_datasets"):
+        recovery.Config(n_datasets=0)
 
 
 def test_parsimonious_winner_is_the_simplest_rule_within_one_se():

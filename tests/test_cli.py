@@ -202,3 +202,38 @@ def test_fit_on_a_dask_scheduler_equals_in_process(study, tmp_path):
     assert len(fits[0]) == 2
     untimed = [[{k: v for k, v in f.items() if "time" not in k} for f in run] for run in fits]
     assert untimed[0] == untimed[1]
+
+
+def test_reproduce_options_keep_their_names_and_reach_the_nested_settings(tmp_path, monkeypatch):
+    pytest.importorskip("numpyro")
+    pytest.importorskip("arviz")
+    from pmirl.experiments.registry import Experiment, ExperimentResult
+
+    seen = {}
+
+    def capture(self, config=None, out=None, progress=True, **inputs):
+        seen[self.name] = config
+        return ExperimentResult(self.name, {}, {})
+
+    monkeypatch.setattr(Experiment, "run", capture)
+    commands = {
+        "arbitration": ["--data", str(tmp_path), "--folds", "3", "--rules", "schedule"],
+        "arbitration-recovery": ["--trials", "12", "--datasets", "2"],
+        "calibration": ["--replicates", "9"],
+    }
+    for name, args in commands.items():
+        out = str(tmp_path / name)
+        result = runner.invoke(app, ["reproduce", name, *args, "--seed", "3", "--out", out])
+        assert result.exit_code == 0, (name, result.output)
+    arbitration = seen["arbitration"]
+    assert arbitration.fits.folds == 3 and arbitration.rules == ("sum", "schedule")
+    assert arbitration.loo is None and arbitration.seed == 3
+    recovery = seen["arbitration-recovery"]
+    assert (recovery.size.n_trials, recovery.n_datasets) == (12, 2)
+    assert seen["calibration"].sbc.replicates == 9 and seen["calibration"].sbc.seed == 3
+    loo = ["--data", str(tmp_path), "--loo", "--loo-draws", "40", "--out", str(tmp_path / "loo")]
+    assert runner.invoke(app, ["reproduce", "arbitration", *loo]).exit_code == 0
+    assert (seen["arbitration"].loo.chains, seen["arbitration"].loo.draws) == (2, 40)
+    alone = ["--data", str(tmp_path), "--loo-draws", "40", "--out", str(tmp_path / "alone")]
+    result = runner.invoke(app, ["reproduce", "arbitration", *alone])
+    assert result.exit_code != 0 and "give loo before setting loo.draws" in result.output

@@ -40,7 +40,39 @@ def test_each_entry_has_a_config_and_a_run(name):
     assert ("data" in fields) or not experiment.needs_data
     for option in experiment.options:
         if option.fields is None:
-            assert (option.field or option.name) in fields, (name, option.name)
+            assert _has_field(module.Config, option.field or option.name), (name, option.name)
+
+
+def _has_field(cls: type, dotted: str) -> bool:
+    """Whether ``cls`` has the field ``dotted`` (``"fits.folds"``: in the default of ``fits``)."""
+    name, _, rest = dotted.partition(".")
+    field = {f.name: f for f in dataclasses.fields(cls)}.get(name)
+    if field is None or not rest:
+        return field is not None
+    default = field.default_factory() if callable(field.default_factory) else field.default
+    return dataclasses.is_dataclass(default) and _has_field(type(default), rest)
+
+
+def test_dotted_fields_set_nested_settings():
+    entry = registry.get("arbitration-recovery")
+    config = entry.config_from_options(datasets=2, trials=12, seed=4)
+    assert (config.n_datasets, config.size.n_trials, config.seed) == (2, 12, 4)
+    assert config.size.max_steps == 400 and config.fits.folds == 4  # the other defaults stay
+    quick = entry.config_from_options(quick=True, trials=32)
+    assert (quick.size.n_trials, quick.fits.folds, quick.fits.n_starts) == (8, 2, 1)
+    given = registry.nested_fields(
+        entry.load().Config, {"fits": config.fits, "fits.folds": 3, "size.n_subjects": 2}
+    )
+    assert given["fits"].cmaes_evaluations == config.fits.cmaes_evaluations
+    assert given["fits"].folds == 3 and given["size"].n_subjects == 2
+    with pytest.raises(ValueError, match="has no field 'sizes'"):
+        registry.nested_fields(entry.load().Config, {"sizes.n_trials": 2})
+    with pytest.raises(ValueError, match="n_trials must be >= 1"):
+        entry.config_from_options(trials=0)
+    arbitration = registry.get("arbitration").config_from_options(
+        data=Path("x"), folds=3, rules=["schedule"]
+    )
+    assert arbitration.fits.folds == 3 and arbitration.rules == ("sum", "schedule")
 
 
 def test_unknown_names_and_duplicates_are_refused():

@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 from _population import synthetic_model
 
-from pmirl.population.ml import information_criteria, ml_comparison, trial_folds
+from pmirl.population.ml import (
+    cv_trial_log_likelihood,
+    information_criteria,
+    ml_comparison,
+    trial_folds,
+)
 
 
 def test_trial_folds_spread_each_subjects_trials(small_population):
@@ -37,3 +42,7 @@ def test_ml_comparison_ranks_by_cv_with_paired_se(small_population):
     assert worse["cv_difference"] == pytest.approx(d.sum())
     assert worse["cv_difference_se"] == pytest.approx(np.sqrt(d.size * d.var(ddof=1)))
     assert np.isfinite(pointwise["full"]).all() and pointwise["full"].shape == (9,)
+    same = cv_trial_log_likelihood(data, model, trial_folds(data, 3), "pooled")
+    np.testing.assert_allclose(same, pointwise["full"])  # one fold assignment for every model
+    with pytest.raises(ValueError, match="one fold per trial"):
+        cv_trial_log_likelihood(data, model, np.zeros(4, int), "pooled")

@@ -18,8 +18,8 @@ Scores per task, rule and grouping:
 - the cross-validated angular difference between the human's and the agent's chosen action;
 - the walking agent of each rule on every human scene (:func:`pmirl.navigation.simulate.agent_walks`
   with the fit of the row's grouping): targets and obstacles hit per trial, beside the humans';
-- with ``loo=True`` (needs the ``bayes`` extra), PSIS-LOO over trials of each rule's pooled
-  population posterior (:func:`pmirl.navigation.arbitration_study.loo_rules`): elpd, its
+- with ``loo`` (NUTS settings; needs the ``bayes`` extra), PSIS-LOO over trials of each rule's
+  pooled population posterior (:func:`pmirl.navigation.arbitration_study.loo_rules`): elpd, its
   difference to the sum with the paired SE, the largest Pareto k and the count above 0.7, the
   R-hat (the hard schedule is skipped: NUTS needs a gradient; per-subject rows: None).
 
@@ -63,6 +63,7 @@ from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.navigation.rules import RuleFits, settings_from
 from pmirl.navigation.simulate import SAMPLING, trial_hits
 from pmirl.population.data import groups_from_trials
+from pmirl.population.infer import Sampler
 from pmirl.report import (
     fmt,
     markdown_table,
@@ -113,17 +114,19 @@ class Config:
         tasks / subjects: what to read (None: all).
         drop_first / drop_last: cut-offs (None: the readers' defaults).
         navigation: the decisions' and walkers' feature settings.
-        rules: the combination rules to compare (``"sum"`` is always included: the reference).
+        fits: the combination rules to compare and how they are fitted
+            (:class:`pmirl.navigation.rules.RuleFits`: cross-validation folds over trials, per
+            subject at most its trial count; L-BFGS starts besides the warm start; the hard
+            schedule's CMA-ES budget). ``"sum"`` is always added: it is the reference.
         by: groupings, a subset of :data:`BY`.
-        folds: cross-validation folds over trials (per subject: at most its trial count).
-        n_starts: L-BFGS starts (besides the warm start).
         subject_cv: cross-validate the per-subject fits too (each subject over its own trials).
-        cmaes_evaluations: CMA-ES budget of the hard schedule.
         walks_per_trial: walks per human trial and rule (softmax sampling; greedy: 1).
         sampling: the agents' action choice, ``"softmax"`` or ``"greedy"``.
         max_steps_factor: a walk stops after this many times the human's steps.
-        loo: PSIS-LOO of each rule's pooled posterior (NUTS; slow: off by default).
-        loo_chains / loo_warmup / loo_draws: its NUTS chains, adaptation steps and draws.
+        loo: the NUTS settings of PSIS-LOO of each rule's pooled posterior
+            (:class:`pmirl.population.infer.Sampler`; ``pmirl reproduce arbitration --loo``:
+            2 chains of 300 warmup steps and 300 draws); None (default): no LOO (it is slow).
+            Its chains are seeded by ``seed``: the master seed replaces ``loo.seed``.
         seed: master seed (folds, fits, walks, NUTS).
         dpi: resolution of the PNGs.
     """
@@ -134,53 +137,41 @@ class Config:
     drop_first: int | None = None
     drop_last: int | None = None
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
-    rules: tuple[str, ...] = RULES
+    fits: RuleFits = field(default_factory=RuleFits)
     by: tuple[str, ...] = BY
-    folds: int = 5
-    n_starts: int = 4
-    cmaes_evaluations: int = 6000
     subject_cv: bool = True
     walks_per_trial: int = 2
     sampling: str = "softmax"
     max_steps_factor: float = 2.0
-    loo: bool = False
-    loo_chains: int = 2
-    loo_warmup: int = 300
-    loo_draws: int = 300
+    loo: Sampler | None = None
     seed: int = 0
     dpi: int = 120
 
     def __post_init__(self) -> None:
         self.data = Path(self.data)
-        unknown = [r for r in self.rules if r not in RULES]
-        if unknown:
-            raise ValueError(f"Config: unknown rule(s) {unknown}; choose from {RULES}")
-        self.rules = tuple(r for r in RULES if r in self.rules or r == "sum")
+        if "sum" not in self.fits.rules:
+            self.fits = dataclasses.replace(self.fits, rules=("sum", *self.fits.rules))
         bad = [b for b in self.by if b not in BY]
         if bad or not self.by:
             raise ValueError(f"Config: by must be a non-empty subset of {BY}, got {self.by}")
         self.by = tuple(self.by)
-        if self.folds < 2:
-            raise ValueError(f"Config: folds must be >= 2, got {self.folds}")
         check_choice("sampling", self.sampling, SAMPLING, "Config")
-        if self.walks_per_trial < 0 or self.n_starts < 1:
-            raise ValueError("Config: walks_per_trial must be >= 0 and n_starts >= 1")
-        if self.loo and bayes_missing():
-            raise ValueError(f"Config: loo=True needs NumPyro and ArviZ: {bayes_missing()}")
-        if self.loo:
-            self.sampler  # noqa: B018 - validates the NUTS settings now, not after the fits
+        if self.walks_per_trial < 0:
+            raise ValueError(f"Config: walks_per_trial must be >= 0, got {self.walks_per_trial}")
+        if self.loo is not None:
+            if bayes_missing():
+                raise ValueError(f"Config: loo needs NumPyro and ArviZ: {bayes_missing()}")
+            self.loo = dataclasses.replace(self.loo, seed=self.seed)
 
     @property
-    def sampler(self):
-        """The NUTS settings of PSIS-LOO (:class:`pmirl.population.infer.Sampler`)."""
-        from pmirl.population.infer import Sampler
-
-        return Sampler(self.loo_chains, self.loo_warmup, self.loo_draws, seed=self.seed)
+    def rules(self) -> tuple[str, ...]:
+        """The compared rules (``fits.rules``, the sum among them)."""
+        return self.fits.rules
 
     @property
     def study(self) -> RuleStudy:
         """How the rules are fitted and compared (:class:`RuleStudy`)."""
-        return settings_from(RuleStudy, self, fits=RuleFits.of(self))
+        return settings_from(RuleStudy, self)
 
 
 # ----- figures and tables ------------------------------------------------------------------------
@@ -373,10 +364,10 @@ def _n_steps(config: Config, trials: Sequence[Trial], tasks: Sequence[int]) -> i
     for task in tasks:
         mine = [t for t in trials if t.task == task]
         if "pooled" in config.by:
-            total += min(config.folds, len(mine))
+            total += min(config.fits.folds, len(mine))
         if "subject" in config.by and config.subject_cv:
             for s in {t.subject for t in mine}:
-                total += min(config.folds, sum(t.subject == s for t in mine))
+                total += min(config.fits.folds, sum(t.subject == s for t in mine))
     return total
 
 
@@ -441,8 +432,8 @@ def _add_loo(config: Config, rows: list[dict], task: int, humans, data) -> None:
     """Fill the task's rows' :data:`LOO_COLUMNS` (pooled rows with ``config.loo``; else None)."""
     mine = [r for r in rows if r["task"] == task]
     loo = {}
-    if config.loo and "pooled" in config.by:
-        loo = loo_rules(data.demos, groups_from_trials(humans), config.rules, config.sampler)
+    if config.loo is not None and "pooled" in config.by:
+        loo = loo_rules(data.demos, groups_from_trials(humans), config.rules, config.loo)
     for r in mine:
         r.update(loo.get(r["rule"], {}) if r["by"] == "pooled" else {})
         for column in LOO_COLUMNS:

@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 from pmirl import report
-from pmirl.arbitration import RULES
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.arbitration_study import (
     TRUE_PARAMETERS,
@@ -44,10 +43,19 @@ from pmirl.navigation.arbitration_study import (
     recovery_summary,
 )
 from pmirl.navigation.decisions import NavigationConfig
-from pmirl.navigation.rules import RuleFits, settings_from
+from pmirl.navigation.rules import RuleFits
+from pmirl.navigation.synthetic import StudySize
 
 STEM = "arbitration-recovery"
 RECOVERY_COLUMNS = ("rule", "dataset", "parameter", "true", "fitted")
+
+
+def _size() -> StudySize:
+    return StudySize(n_subjects=4, n_trials=32, max_steps=400)
+
+
+def _fits() -> RuleFits:
+    return RuleFits(folds=4, n_starts=2, cmaes_evaluations=4000)
 
 
 @dataclass
@@ -55,13 +63,13 @@ class Config:
     """Settings of the model recovery (module docstring).
 
     Attributes:
-        rules: generating and fitted rules.
         n_datasets: synthetic data sets per generating rule.
-        n_trials: walks per data set (the real study: 32 per task).
-        n_subjects: subject labels the trials are dealt to (for the record only).
-        max_steps: steps before a walk gives up.
-        folds: cross-validation folds over trials.
-        n_starts: L-BFGS starts; cmaes_evaluations: the hard schedule's CMA-ES budget.
+        size: each data set (:class:`pmirl.navigation.synthetic.StudySize`): its walks
+            (``n_trials``; the real study: 32 per task), the subject labels they are dealt to
+            (``n_subjects``, for the record only) and the steps before a walk gives up.
+        fits: the generating and fitted rules (``"sum"`` among them) and how they are fitted
+            (:class:`pmirl.navigation.rules.RuleFits`: cross-validation folds over trials,
+            L-BFGS starts, the hard schedule's CMA-ES budget).
         truth: generating parameters, ``"fitted"`` (each rule's fit on the real data) or
             ``"thesis"`` (:func:`pmirl.navigation.arbitration_study.true_theta`).
         tie_se: the winner is the simplest rule within this many paired SE of the best CV
@@ -71,14 +79,9 @@ class Config:
         dpi: resolution of the PNG.
     """
 
-    rules: tuple[str, ...] = RULES
     n_datasets: int = 5
-    n_trials: int = 32
-    n_subjects: int = 4
-    max_steps: int = 400
-    folds: int = 4
-    n_starts: int = 2
-    cmaes_evaluations: int = 4000
+    size: StudySize = field(default_factory=_size)
+    fits: RuleFits = field(default_factory=_fits)
     truth: str = "fitted"
     tie_se: float = 1.0
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
@@ -86,19 +89,31 @@ class Config:
     dpi: int = 120
 
     def __post_init__(self) -> None:
-        self.rules = RuleFits(tuple(self.rules)).rules
-        if "sum" not in self.rules:
+        if "sum" not in self.fits.rules:
             raise ValueError("Config: rules must include 'sum' (every warm start begins there)")
-        for name in ("n_datasets", "n_trials", "n_subjects", "max_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"Config: {name} must be >= 1, got {getattr(self, name)}")
-        if self.n_trials < self.folds:
-            raise ValueError(f"Config: n_trials ({self.n_trials}) < folds ({self.folds})")
+        if self.n_datasets < 1:
+            raise ValueError(f"Config: n_datasets must be >= 1, got {self.n_datasets}")
+        if self.size.n_trials < self.fits.folds:
+            raise ValueError(f"Config: n_trials ({self.size.n_trials}) < folds ({self.fits.folds})")
+
+    @property
+    def rules(self) -> tuple[str, ...]:
+        """The generating and fitted rules (``fits.rules``)."""
+        return self.fits.rules
 
     @property
     def recovery(self) -> RuleRecovery:
         """How the data sets are made and fitted (:class:`RuleRecovery`)."""
-        return settings_from(RuleRecovery, self, fits=RuleFits.of(self))
+        size = self.size
+        return RuleRecovery(
+            self.fits,
+            self.navigation,
+            size.n_trials,
+            size.n_subjects,
+            size.max_steps,
+            self.truth,
+            self.tie_se,
+        )
 
 
 def plot_confusion(result: dict, path: Path, dpi: int) -> Path:

@@ -1,7 +1,7 @@
 """Simulation-based calibration of the hierarchical population model (Talts et al. 2018).
 
-The states are those of a small synthetic walking study (:func:`pmirl.navigation.simulate.
-simulate_study`: ``n_subjects`` subjects, ``n_trials`` walks each, one task); every replicate
+The states are those of a small synthetic walking study (:class:`pmirl.navigation.synthetic.
+StudySize`: ``size.n_subjects`` subjects, ``size.n_trials`` walks each, one task); every replicate
 draws population means, spreads and subjects from the prior, draws the actions at those states
 from the subjects' softmax policies (eq. 2.3), samples the posterior with NUTS and ranks the
 truth among the thinned draws (:func:`pmirl.population.calibration.run_sbc`).
@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.decisions import decisions
 from pmirl.navigation.fit import navigation_model
-from pmirl.navigation.simulate import simulate_study
+from pmirl.navigation.synthetic import StudySize
 from pmirl.population.calibration import SBCSettings, rank_statistics, run_sbc
 
 __all__ = ["Config", "SBCSettings", "run"]
@@ -33,39 +33,43 @@ from pmirl.report import to_jsonable, write_csv, write_json
 NAME = "calibration"
 
 
+def _size() -> StudySize:
+    return StudySize(n_subjects=3, n_trials=3)
+
+
 @dataclass(frozen=True)
 class Config:
     """Settings of the calibration run.
 
     Args:
-        seed: master seed (the walks, the prior draws, the actions, NUTS).
-        replicates: simulated data sets.
-        n_subjects: subjects per data set.
-        n_trials: walks per subject (their states are kept, their actions redrawn).
+        seed: master seed (the walks, the prior draws, the actions, NUTS; it replaces
+            ``sbc.seed``).
+        size: the synthetic study whose states are kept (:class:`StudySize`: subjects per data
+            set, walks per subject; their actions are redrawn in every replicate).
         task: the task whose thesis parameters drive the walks that give the states.
         modules: the model's modules.
-        warmup, draws, thin: NUTS per replicate (one chain) and the thinning of the ranks.
+        sbc: replicates, NUTS per replicate (one chain) and the thinning of the ranks
+            (:class:`pmirl.population.calibration.SBCSettings`).
         quick: a reduced run (20 replicates, 2 subjects x 2 walks, 150 + 200 steps).
     """
 
     seed: int = 0
-    replicates: int = 100
-    n_subjects: int = 3
-    n_trials: int = 3
+    size: StudySize = field(default_factory=_size)
     task: int = 4
     modules: tuple[str, ...] = ("target", "obstacle", "path")
-    warmup: int = 400
-    draws: int = 400
-    thin: int = 4
+    sbc: SBCSettings = field(default_factory=SBCSettings)
     quick: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sbc", dataclasses.replace(self.sbc, seed=self.seed))
 
     def effective(self) -> Config:
         """The config actually run (``quick`` replaces the sizes)."""
         if not self.quick:
             return self
-        return dataclasses.replace(
-            self, replicates=20, n_subjects=2, n_trials=2, warmup=150, draws=200, thin=4
-        )
+        nuts = dataclasses.replace(self.sbc.nuts, warmup=150, draws=200)
+        sbc = dataclasses.replace(self.sbc, replicates=20, nuts=nuts, thin=4)
+        return dataclasses.replace(self, size=StudySize(n_subjects=2, n_trials=2), sbc=sbc)
 
 
 def run(config: Config | None = None, out: str | Path = "results/calibration", progress=True):
@@ -74,24 +78,12 @@ def run(config: Config | None = None, out: str | Path = "results/calibration", p
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    trials, _ = simulate_study(
-        tasks=config.task,
-        n_subjects=config.n_subjects,
-        n_trials=config.n_trials,
-        seed=config.seed,
-    )
+    trials, _ = config.size.simulate(config.task, config.seed)
     navigation, _ = decisions(trials)
     data = population_data(navigation.demos)
     model = navigation_model(modules=config.modules)
-    settings = SBCSettings(
-        replicates=config.replicates,
-        warmup=config.warmup,
-        draws=config.draws,
-        thin=config.thin,
-        seed=config.seed,
-    )
-    with progress_bar(config.replicates, "calibration", enabled=progress) as advance:
-        result = run_sbc(data, model, settings, progress=advance)
+    with progress_bar(config.sbc.replicates, "calibration", enabled=progress) as advance:
+        result = run_sbc(data, model, config.sbc, progress=advance)
     stats = rank_statistics(result)
     rows = [{"quantity": k, **v} for k, v in stats["per_quantity"].items()]
     files = {

@@ -3,9 +3,10 @@
 Synthetic subjects (:class:`pmirl.navigation.simulate.SyntheticSubject`) have known normalised
 rewards ("weights", absolute values summing to 1), discounts and confidence eta per task,
 scattered around the thesis's Figure 4.4 estimates (:meth:`SyntheticSubject.draw`). Each subject
-walks ``n_trials`` fresh scenes per task (:func:`pmirl.navigation.simulate.simulate_study`); the
-navigation model (:func:`pmirl.navigation.fit.navigation_model`, eta estimated through scaled
-rewards, ``eta_max`` = 1000) is fitted per subject and task (multi-start L-BFGS by default), and the
+walks ``size.n_trials`` fresh scenes per task
+(:meth:`pmirl.navigation.synthetic.StudySize.simulate`); the navigation model
+(:func:`pmirl.navigation.fit.navigation_model`, eta estimated through scaled rewards,
+``eta_max`` = 1000) is fitted per subject and task (multi-start L-BFGS by default), and the
 recovered weights, discounts and eta are compared with the truth:
 
 - **error**: ``|estimate - truth|`` for weights and discounts; ``|log(estimate / truth)|`` for
@@ -59,7 +60,8 @@ from pmirl.navigation.recovery import (
     summarize,
     truth_values,
 )
-from pmirl.navigation.simulate import THESIS_PARAMETERS, simulate_study
+from pmirl.navigation.simulate import THESIS_PARAMETERS
+from pmirl.navigation.synthetic import StudySize, SubjectSpread
 from pmirl.report import cells, fmt, markdown_table, spawn_seeds, write_csv, write_json
 
 STEM = "recovery"
@@ -104,11 +106,12 @@ class Config(RecoverySettings):
 
     Attributes:
         tasks: the tasks simulated and fitted (1-4, the thesis's).
-        n_subjects: synthetic subjects (each fitted separately per task).
-        n_trials: trials per subject and task (the thesis: 8).
+        size: the synthetic study (:class:`pmirl.navigation.synthetic.StudySize`): subjects
+            (each fitted separately per task), trials per subject and task (the thesis: 8) and
+            the step limit of a walk.
         seed: seed of the study (subjects, scenes, walks) and of the fits.
-        reward_jitter / discount_jitter / eta_jitter: between-subject spread around the
-            thesis's Figure 4.4 values (:meth:`pmirl.navigation.simulate.SyntheticSubject.draw`).
+        spread: between-subject spread of rewards, discounts and log eta around the thesis's
+            Figure 4.4 values (:class:`pmirl.navigation.synthetic.SubjectSpread`).
         eta_max: bound of eta in the fitted model (its rewards are bounded by +-eta_max); the
             walkers' eta is 50-120, so the model's default 100 is too small.
         discount_bounds: bounds of the fitted discounts. Default [0, 1], not the thesis's
@@ -118,21 +121,16 @@ class Config(RecoverySettings):
         method / n_starts / level / wide_interval / zero_reward: as
             :class:`pmirl.navigation.recovery.RecoverySettings`.
         navigation: how walks become decisions (the walker and the fit use the same).
-        max_steps: step limit of a simulated trial.
         dpi: PNG resolution.
     """
 
     tasks: tuple[int, ...] = (1, 2, 3, 4)
-    n_subjects: int = 8
-    n_trials: int = 8
+    size: StudySize = field(default_factory=StudySize)
     seed: int = 0
-    reward_jitter: float = 0.05
-    discount_jitter: float = 0.05
-    eta_jitter: float = 0.2
+    spread: SubjectSpread = field(default_factory=SubjectSpread)
     eta_max: float = 1000.0
     discount_bounds: tuple[float, float] = (0.0, 1.0)
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
-    max_steps: int = 500
     dpi: int = 120
 
     def __post_init__(self) -> None:
@@ -145,11 +143,6 @@ class Config(RecoverySettings):
             )
         if len(set(self.tasks)) != len(self.tasks):
             raise ValueError(f"Config: tasks repeat: {self.tasks}")
-        if self.n_subjects < 1 or self.n_trials < 1:
-            raise ValueError(
-                f"Config: n_subjects and n_trials must be >= 1, got {self.n_subjects}, "
-                f"{self.n_trials}"
-            )
         self.discount_bounds = tuple(float(b) for b in self.discount_bounds)
         lo, hi = self.discount_bounds
         if not 0.0 <= lo < hi <= 1.0:
@@ -224,7 +217,7 @@ def plot(rows: list[dict], config: Config, path: Path) -> Path:
         labels,
         loc="center",
         fontsize=9,
-        title=f"{config.n_subjects} subjects x {config.n_trials} trials per task",
+        title=f"{config.size.n_subjects} subjects x {config.size.n_trials} trials per task",
     )
     fig.suptitle(
         f"Parameter recovery: per-subject fits; bars are {config.level:.0%} Wald "
@@ -284,9 +277,10 @@ def _markdown(config: Config, summary: list[dict], timings: dict, fits: list[dic
     )
     return (
         "# Parameter recovery on synthetic subjects\n\n"
-        f"{config.n_subjects} synthetic subjects around the thesis's Figure 4.4 parameters "
-        f"(jitter: rewards {config.reward_jitter}, discounts {config.discount_jitter}, "
-        f"log eta {config.eta_jitter}), {config.n_trials} trials per task, seed {config.seed}; "
+        f"{config.size.n_subjects} synthetic subjects around the thesis's Figure 4.4 parameters "
+        f"(jitter: rewards {config.spread.reward}, discounts {config.spread.discount}, "
+        f"log eta {config.spread.eta}), {config.size.n_trials} trials per task, "
+        f"seed {config.seed}; "
         f"fit per subject and task: {config.method}, eta estimated (eta_max "
         f"{config.eta_max:g}), discounts in [{config.discount_bounds[0]:g}, "
         f"{config.discount_bounds[1]:g}].\n\n"
@@ -314,19 +308,7 @@ def _markdown(config: Config, summary: list[dict], timings: dict, fits: list[dic
 
 
 def _simulate(config: Config) -> tuple[list, dict]:
-    return simulate_study(
-        config.tasks,
-        config.n_subjects,
-        config.n_trials,
-        config.seed,
-        config=config.navigation,
-        max_steps=config.max_steps,
-        subject_options={
-            "reward_jitter": config.reward_jitter,
-            "discount_jitter": config.discount_jitter,
-            "eta_jitter": config.eta_jitter,
-        },
-    )
+    return config.size.simulate(config.tasks, config.seed, config.navigation, config.spread)
 
 
 def _fit_all(config: Config, trials, truth: dict, progress: bool) -> tuple[list, list]:

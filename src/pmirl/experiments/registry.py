@@ -88,6 +88,9 @@ class Option:
         choices: the allowed values of a ``str`` option.
         fields: value -> config fields (default ``{field: value}``).
         field: the config field it sets when ``fields`` is not given (default ``name``).
+
+    A dotted field (``"fits.folds"``) sets a field of a settings dataclass nested in the config
+    (:func:`nested_fields`), so that an option keeps its name when its setting moves into one.
     """
 
     name: str
@@ -146,8 +149,9 @@ class Experiment:
         return Path(self.default_out or f"results/{self.name}")
 
     def config(self, **fields: Any):
-        """The experiment's ``Config`` with ``fields``."""
-        return self.load().Config(**fields)
+        """The experiment's ``Config`` with ``fields`` (dotted keys: :func:`nested_fields`)."""
+        config = self.load().Config
+        return config(**nested_fields(config, fields))
 
     def config_from_options(self, **values: Any):
         """The ``Config`` of command-line values: each :class:`Option` maps its value to
@@ -168,12 +172,51 @@ class Experiment:
         return result
 
 
+def nested_fields(cls: type, fields: dict[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of the dataclass ``cls`` for ``fields``, where a dotted key sets a
+    field of a nested settings dataclass: ``{"fits.folds": 2}`` -> ``{"fits": replace(fits,
+    folds=2)}``, ``fits`` being ``fields["fits"]`` when given, else the field's default.
+
+    Raises:
+        ValueError: ``cls`` has no such field, or the field holds no dataclass (e.g. None).
+    """
+    flat = {k: v for k, v in fields.items() if "." not in k}
+    inner: dict[str, dict[str, Any]] = {}
+    for key, value in fields.items():
+        if "." in key:
+            name, rest = key.split(".", 1)
+            inner.setdefault(name, {})[rest] = value
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    for name, values in inner.items():
+        if name not in known:
+            raise ValueError(f"{cls.__name__} has no field {name!r} (setting {sorted(values)})")
+        base = flat[name] if name in flat else _default(known[name])
+        if not dataclasses.is_dataclass(base):
+            raise ValueError(
+                f"{cls.__name__}.{name} is {base!r}: give {name} before setting "
+                + ", ".join(f"{name}.{k}" for k in sorted(values))
+            )
+        flat[name] = dataclasses.replace(base, **nested_fields(type(base), values))
+    return flat
+
+
+def _default(field: dataclasses.Field) -> Any:
+    if field.default_factory is not dataclasses.MISSING:
+        return field.default_factory()
+    return None if field.default is dataclasses.MISSING else field.default
+
+
 def _param_sets(values: list[str]) -> dict:
     return {"param_sets": tuple(parse_floats(v, 4, "--params") for v in values)}
 
 
 def _quick_4_2(quick: bool) -> dict:
     return {"n_repetitions": 2, "sample_sizes": (10, 100, 400)} if quick else {}
+
+
+def folds_option(field: str) -> Option:
+    """``--folds``: cross-validation folds over trials (default 5), setting ``field``."""
+    return Option("folds", int, "Cross-validation folds over trials.", 5, field=field)
 
 
 _METHOD = Option("method", str, "Optimizer (cmaes: the thesis).", "cmaes", METHODS)
@@ -252,7 +295,7 @@ for _experiment in (
         "Thesis Table 4.2: modular vs Reflex vs Random agents on human walking data.",
         needs_data=True,
         options=(
-            Option("folds", int, "Cross-validation folds over trials.", 5, field="n_folds"),
+            folds_option("n_folds"),
             *CUTOFFS,
         ),
     ),
@@ -294,7 +337,7 @@ for _experiment in (
         "pmirl.experiments.calibration",
         "Simulation-based calibration of the hierarchical population model (Talts et al. 2018).",
         options=(
-            Option("replicates", int, "Simulated data sets.", 100),
+            Option("replicates", int, "Simulated data sets.", 100, field="sbc.replicates"),
             Option("quick", bool, "20 replicates of 2 subjects x 2 walks.", False),
         ),
     ),
@@ -325,11 +368,24 @@ def experiments() -> Iterator[Experiment]:
 
 # Combination rules (issue 10, helper G): the rules compared on walking data, and model recovery.
 def _arbitration_quick(quick: bool) -> dict:
-    return {"folds": 3, "n_starts": 1, "walks_per_trial": 1, "subject_cv": False} if quick else {}
+    fits = {"fits.folds": 3, "fits.n_starts": 1}
+    return {**fits, "walks_per_trial": 1, "subject_cv": False} if quick else {}
+
+
+LOO_DRAWS = 300
+"""NUTS draws (and as many warmup steps) per chain of ``pmirl reproduce arbitration --loo``."""
+
+
+def _arbitration_loo(loo: bool) -> dict:
+    from pmirl.population.infer import Sampler
+
+    return {"loo": Sampler(chains=2, warmup=LOO_DRAWS, draws=LOO_DRAWS)} if loo else {}
 
 
 def _recovery_quick(quick: bool) -> dict:
-    return {"n_datasets": 1, "n_trials": 8, "folds": 2, "n_starts": 1} if quick else {}
+    return (
+        {"n_datasets": 1, "size.n_trials": 8, "fits.folds": 2, "fits.n_starts": 1} if quick else {}
+    )
 
 
 register(
@@ -340,16 +396,26 @@ register(
         needs_data=True,
         options=(
             *CUTOFFS,
-            Option("folds", int, "Cross-validation folds over trials.", 5),
-            Option("rules", list[str], "Rules to compare (repeatable; default all)."),
+            folds_option("fits.folds"),
+            Option(
+                "rules",
+                list[str],
+                "Rules to compare (repeatable; default all).",
+                field="fits.rules",
+            ),
             Option("subject_cv", bool, "Cross-validate the per-subject fits too.", True),
-            Option("loo", bool, "PSIS-LOO per rule by NUTS (slow; needs the bayes extra).", False),
+            Option(
+                "loo",
+                bool,
+                "PSIS-LOO per rule by NUTS, 2 chains (slow; needs the bayes extra).",
+                False,
+                fields=_arbitration_loo,
+            ),
             Option(
                 "loo_draws",
                 int,
-                "NUTS draws (and as many warmup steps) per chain of --loo.",
-                300,
-                fields=lambda n: {"loo_draws": n, "loo_warmup": n},
+                f"NUTS draws (and as many warmup steps) per chain of --loo (default {LOO_DRAWS}).",
+                fields=lambda n: {"loo.warmup": n, "loo.draws": n},
             ),
             Option(
                 "quick",
@@ -368,7 +434,9 @@ register(
         "Model recovery of the combination rules: confusion matrix and parameter recovery.",
         options=(
             Option("datasets", int, "Synthetic data sets per rule.", 5, field="n_datasets"),
-            Option("trials", int, "Trials per data set (real study: 32).", 32, field="n_trials"),
+            Option(
+                "trials", int, "Trials per data set (real study: 32).", 32, field="size.n_trials"
+            ),
             Option(
                 "quick",
                 bool,

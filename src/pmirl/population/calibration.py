@@ -18,7 +18,7 @@ arguments), so a replicate costs its sampling only.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.stats import chisquare
@@ -27,8 +27,24 @@ from pmirl._jax import jax, jnp
 from pmirl.features import Demonstrations
 from pmirl.model import ModularModel
 from pmirl.population.data import PopulationData
+from pmirl.population.infer import Sampler
 from pmirl.population.model import Parameterisation, PopulationModel, Priors
 from pmirl.population.pointwise import prepare, subject_objectives
+
+
+def sbc_sampler() -> Sampler:
+    """NUTS of a calibration replicate: one chain of 400 warmup steps and 400 draws from
+    NumPyro's ``init_to_uniform(radius=1)``, diagonal mass matrix, tree depth up to 10, float64
+    features."""
+    return Sampler(
+        chains=1,
+        warmup=400,
+        draws=400,
+        init="uniform",
+        dense_mass=False,
+        max_tree_depth=10,
+        dtype="float64",
+    )
 
 
 @dataclass(frozen=True)
@@ -37,23 +53,30 @@ class SBCSettings:
 
     Args:
         replicates: number of simulated data sets.
-        warmup, draws: NUTS steps per replicate (one chain).
+        nuts: NUTS per replicate (:class:`pmirl.population.infer.Sampler`: one chain, the
+            ``"uniform"`` start; its warmup steps, draws, target acceptance, tree depth, mass
+            matrix and features' dtype are used; its seed is replaced by ``seed``).
         thin: keep every ``thin``-th draw for the ranks (``L = draws // thin``), reducing the
             autocorrelation that would make the histogram look non-uniform.
         bins: rank-histogram bins of the uniformity test.
-        seed: master seed.
+        seed: master seed (prior draws, actions and NUTS keys are split from it).
     """
 
     replicates: int = 100
-    warmup: int = 400
-    draws: int = 400
+    nuts: Sampler = field(default_factory=sbc_sampler)
     thin: int = 4
     bins: int = 10
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.replicates < 2 or self.draws < self.thin or self.thin < 1 or self.bins < 2:
+        if self.replicates < 2 or self.nuts.draws < self.thin or self.thin < 1 or self.bins < 2:
             raise ValueError(f"invalid SBC settings {self}")
+        if self.nuts.chains != 1 or self.nuts.init != "uniform":
+            raise ValueError(
+                "SBC settings: nuts must be one chain with init='uniform', got "
+                f"chains={self.nuts.chains}, init={self.nuts.init!r}"
+            )
+        object.__setattr__(self, "nuts", dataclasses.replace(self.nuts, seed=self.seed))
 
 
 def prior_draw(pm: PopulationModel, key) -> dict[str, np.ndarray]:
@@ -99,10 +122,11 @@ def _posterior_values(samples: dict, pm: PopulationModel) -> dict[str, np.ndarra
     return {"mu": samples["mu"], "tau": samples["tau"], "x": pm.x_from_samples(samples)}
 
 
-def _stacked(model: ModularModel, data: PopulationData, actions: np.ndarray, spec):
+def _stacked(model: ModularModel, data: PopulationData, actions: np.ndarray, spec, dtype: str):
     """The subjects' objective data of ``data`` with its actions replaced."""
     demos = Demonstrations(data.demos.features, actions, data.demos.groups)
-    new_spec, stacked = subject_objectives(model, dataclasses.replace(data, demos=demos))
+    changed = dataclasses.replace(data, demos=demos)
+    new_spec, stacked = subject_objectives(model, changed, dtype=dtype)
     if new_spec != spec:
         raise ValueError("the objectives' layout changed with the actions")
     return stacked
@@ -144,14 +168,21 @@ def run_sbc(
 
     settings = settings or SBCSettings()
     par = Parameterisation(model, priors or Priors())
-    spec, _ = subject_objectives(model, data)
+    nuts = settings.nuts
+    spec, _ = subject_objectives(model, data, dtype=nuts.dtype)
     groups = tuple(int(g) for g in data.group_of_subject)
     pm = PopulationModel(par, "hierarchical", data.n_subjects, groups, spec=spec)
     arrays = prepare(model, data)
     mcmc = MCMC(
-        NUTS(pm, target_accept_prob=0.9, init_strategy=init_to_uniform(radius=1.0)),
-        num_warmup=settings.warmup,
-        num_samples=settings.draws,
+        NUTS(
+            pm,
+            target_accept_prob=nuts.target_accept,
+            max_tree_depth=nuts.max_tree_depth,
+            dense_mass=nuts.dense_mass,
+            init_strategy=init_to_uniform(radius=1.0),
+        ),
+        num_warmup=nuts.warmup,
+        num_samples=nuts.draws,
         num_chains=1,
         progress_bar=False,
         jit_model_args=True,
@@ -166,7 +197,8 @@ def run_sbc(
         key, k_prior, k_actions, k_mcmc = jax.random.split(key, 4)
         truth = _truth(prior_draw(pm, k_prior), pm)
         actions = simulate_actions(pm, truth["x"], arrays, k_actions)
-        mcmc.run(k_mcmc, _stacked(model, data, actions, spec), extra_fields=("diverging",))
+        stacked = _stacked(model, data, actions, spec, nuts.dtype)
+        mcmc.run(k_mcmc, stacked, extra_fields=("diverging",))
         samples = {k: np.asarray(v) for k, v in mcmc.get_samples().items()}
         divergences.append(int(np.asarray(mcmc.get_extra_fields()["diverging"]).sum()))
         post = _posterior_values(samples, pm)
@@ -183,7 +215,7 @@ def run_sbc(
             progress()
     return {
         "ranks": {k: np.array(v) for k, v in ranks.items()},
-        "L": int(len(range(0, settings.draws, settings.thin))),
+        "L": int(len(range(0, nuts.draws, settings.thin))),
         "covered_50": {k: np.array(v) for k, v in cover50.items()},
         "covered_90": {k: np.array(v) for k, v in cover90.items()},
         "divergences": divergences,

@@ -7,8 +7,8 @@ subjects or per subject:
   ``k`` (``D`` pooled, ``S * D`` per subject), ``AIC = 2k - 2 LL`` and ``BIC = k ln N - 2 LL``
   with ``N`` the number of decisions;
 - :func:`cv_trial_log_likelihood`: the held-out log likelihood of every trial under K-fold
-  cross-validation over trials (each fold refits on the other trials, the held-out decisions
-  weighted 0);
+  cross-validation over trials (:func:`trial_folds`; each fold refits on the other trials, the
+  held-out decisions weighted 0);
 - :func:`ml_comparison`: both for several models, and the difference of each model's CV log
   likelihood to the best one with its paired standard error over trials
   (:func:`pmirl.population.compare.paired_difference`), so that module importance
@@ -100,19 +100,30 @@ def trial_folds(data: PopulationData, n_folds: int, seed: int = 0) -> np.ndarray
 def cv_trial_log_likelihood(
     data: PopulationData,
     model: ModularModel,
+    folds: np.ndarray,
     by: str = "subject",
-    n_folds: int = 4,
     seed: int = 0,
     **options,
 ) -> np.ndarray:
-    """``[T]`` held-out log likelihood of each trial under K-fold CV over trials."""
-    folds = trial_folds(data, n_folds, seed)
+    """``[T]`` held-out log likelihood of each trial under cross-validation over trials.
+
+    Args:
+        data: the decisions.
+        model: the model fitted on every fold's other trials (eq. 2.5, weights 0 on the held-out
+            decisions).
+        folds: ``[T]`` fold of each trial (:func:`trial_folds`); one assignment shared by every
+            compared model keeps their differences paired.
+        by: ``"subject"`` (a fit per subject) or ``"pooled"``.
+        seed: the fits' seed.
+        **options: further :func:`pmirl.fitting.fit` options (``n_starts``, default 4).
+    """
+    folds = np.asarray(folds)
+    if folds.shape != (data.n_trials,):
+        raise ValueError(f"folds: expected one fold per trial ({data.n_trials}), got {folds.shape}")
     arrays = prepare(model, data)
     out = np.full(data.n_trials, np.nan)
-    for f in range(n_folds):
+    for f in np.unique(folds):
         held = np.flatnonzero(folds == f)
-        if held.size == 0:
-            continue
         thetas, _ = _subject_thetas(data, model, by, data.without_trials(held), seed, **options)
         ll = np.asarray(trial_log_likelihood(model, jnp.asarray(thetas), arrays, data.n_trials))
         out[held] = ll[held]
@@ -135,9 +146,10 @@ def ml_comparison(
         log likelihoods.
     """
     rows, pointwise = [], {}
+    folds = trial_folds(data, n_folds, seed)
     for name, model in models.items():
         ic = information_criteria(data, model, by, seed, **options)
-        cv = cv_trial_log_likelihood(data, model, by, n_folds, seed, **options)
+        cv = cv_trial_log_likelihood(data, model, folds, by, seed, **options)
         pointwise[name] = cv
         rows.append({"model": name, **ic, "cv_log_likelihood": float(cv.sum())})
     table = pd.DataFrame(rows).sort_values("cv_log_likelihood", ascending=False)
