@@ -43,20 +43,64 @@ def candidate_rewards(m: int, axis: np.ndarray) -> np.ndarray:
     )
 
 
-def _equivalent(basis, rewards, gidx, best: np.ndarray, atol: float) -> np.ndarray:
+SCREENS = (16, 4)
+"""Decision strides of the screening passes of :func:`_equivalent`: every 16th decision
+first (for all candidates), then every 4th (for those that passed), then all."""
+
+
+def _q(rewards: np.ndarray, basis_g: np.ndarray) -> np.ndarray:
+    """``Q = sum_m r_m basis_m``: rewards ``[..., R, M]`` and per-module bases ``[..., M, C]``
+    to ``[..., R, C]``, summed module by module (the same rounding whatever the shapes)."""
+    q = rewards[..., :, 0, None] * basis_g[..., None, 0, :]
+    for k in range(1, rewards.shape[-1]):
+        q = q + rewards[..., :, k, None] * basis_g[..., None, k, :]
+    return q
+
+
+def _passes(q: np.ndarray, best: np.ndarray, tolerance: float) -> np.ndarray:
+    """``q [..., A, C]`` of candidates: at every decision the best truly-best action
+    (``best [A, C]``) beats every other action by more than ``tolerance``."""
+    top_best = np.where(best, q, -np.inf).max(axis=-2)
+    top_wrong = np.where(best, -np.inf, q).max(axis=-2)
+    return (top_wrong < top_best - tolerance).all(axis=-1)
+
+
+def _survivors(per_action, rewards, gidx, g, r, best_t, decisions, tolerance) -> np.ndarray:
+    """Which candidates ``(gidx[g], rewards[r])`` pass :func:`_passes` on ``decisions``."""
+    keep = np.zeros(g.size, dtype=bool)
+    modules = np.arange(per_action.shape[0])
+    for j in range(0, g.size, 2048):
+        gj, rj = g[j : j + 2048], r[j : j + 2048]
+        basis_g = per_action[modules, gidx[gj]][..., decisions]  # [s, M, A, D]
+        shape = basis_g.shape
+        q = _q(rewards[rj][:, None, :], basis_g.reshape(shape[0], shape[1], -1))[:, 0]
+        keep[j : j + 2048] = _passes(q.reshape(-1, *shape[2:]), best_t[:, decisions], tolerance)
+    return keep
+
+
+def _equivalent(basis, rewards, gidx, best: np.ndarray, atol: float, block: int = 64):
     """``[G, R]``: at every decision the best truly-best action beats every other action by
-    more than the tie tolerance (so no other action is among the candidate's best)."""
+    more than the tie tolerance (so no other action is among the candidate's best).
+
+    Screened with the same arithmetic (:data:`SCREENS`): a candidate must pass on a subset of
+    the decisions (a necessary condition, checked for all candidates at once in blocks of
+    discount combinations), then on a larger one, then on every decision; few reach the last.
+    """
     m = basis.shape[0]
-    a, n = best.shape[1], best.shape[0]
-    only_best = np.where(best.T, 0.0, -np.inf).ravel()  # [A*N]
-    only_wrong = np.where(best.T, -np.inf, 0.0).ravel()
+    n, a = best.shape
     tolerance = atol * max(float(np.abs(basis).max(axis=(1, 2)).sum()), 1.0)
+    per_action = basis.reshape(m, basis.shape[1], a, n)
+    best_t = np.asarray(best, dtype=bool).T  # [A, N]
+    first = np.arange(0, n, SCREENS[0])
     out = np.zeros((len(gidx), len(rewards)), dtype=bool)
-    for j, g in enumerate(gidx):
-        q = rewards @ basis[np.arange(m), g]  # [R, A*N]
-        top_best = (q + only_best).reshape(len(rewards), a, n).max(axis=1)
-        top_wrong = (q + only_wrong).reshape(len(rewards), a, n).max(axis=1)
-        out[j] = (top_wrong < top_best - tolerance).all(axis=1)
+    for lo in range(0, len(gidx), block):
+        sub = per_action[np.arange(m), gidx[lo : lo + block]][..., first]  # [b, M, A, S]
+        q = _q(rewards, sub.reshape(sub.shape[0], m, -1))
+        out[lo : lo + block] = _passes(q.reshape(*q.shape[:2], a, -1), best_t[:, first], tolerance)
+    for stride in (*SCREENS[1:], 1):
+        g, r = np.nonzero(out)
+        decisions = np.arange(0, n, stride)
+        out[g, r] = _survivors(per_action, rewards, gidx, g, r, best_t, decisions, tolerance)
     return out
 
 
