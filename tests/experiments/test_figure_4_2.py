@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import pickle
 from dataclasses import replace
 
 import numpy as np
@@ -95,6 +96,26 @@ def test_run_is_reproducible(tiny_run, tmp_path):
     }
     for r in again["records"]:
         assert r["agreement"] == old[(r["method"], r["n_samples"])]
+
+
+def test_every_fit_is_a_work_unit_and_a_dask_cluster_gives_the_same_records(tiny_run, tmp_path):
+    """Repetitions x sample sizes x methods run as units on a real 2-worker cluster (through
+    ``parallel.cluster``): every record and summary equals the in-process run's."""
+    distributed = pytest.importorskip("distributed")
+    from _cluster import on_local_cluster, untimed
+
+    from pmirl.experiments.figure_4_2 import learning_units
+    from pmirl.report import to_jsonable
+
+    _, here = tiny_run
+    units = learning_units(Config(**TINY))
+    assert list(units) == [(r, n, m) for r in (0, 1) for n in (5, 25) for m in METHODS]
+    assert pickle.loads(pickle.dumps(units)) == units  # workers in other processes get them
+    with on_local_cluster() as client, distributed.get_task_stream(client) as stream:
+        there = run(Config(**TINY), tmp_path, progress=False)
+    assert len(stream.data) == len(units)
+    for part in ("records", "summary", "reach"):
+        assert untimed(to_jsonable(there[part])) == untimed(to_jsonable(here[part])), part
 
 
 def test_modular_fixed_discounts_recover_the_policy_from_all_states():

@@ -83,6 +83,7 @@ from pmirl.gridworld.learners import (
     truth_model,
 )
 from pmirl.metrics import policy_agreement
+from pmirl.parallel import map_units
 from pmirl.report import markdown_table, spawn_seeds, write_csv, write_json
 from pmirl.stats import mean_interval
 
@@ -278,11 +279,88 @@ def _markdown(config: Config, rows: list[dict], reach: dict, wall: float) -> str
     )
 
 
+# ----- the work units --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LearningUnit:
+    """One fit of the figure (a :func:`pmirl.parallel.map_units` work unit): ``method`` on
+    repetition ``repetition``'s ``n_samples`` expert samples.
+
+    Attributes:
+        config: the settings.
+        repetition: the repetition's index; rep_seed: its seed (layout, samples, fit).
+        n_samples: the sample size.
+        method: one of :data:`METHODS`.
+    """
+
+    config: Config
+    repetition: int
+    rep_seed: int
+    n_samples: int
+    method: str
+
+
+def learning_units(config: Config) -> dict[tuple, LearningUnit]:
+    """Every fit of the figure by ``(repetition, n_samples, method)``, in the records' order."""
+    rep_seeds = spawn_seeds(config.seed, config.n_repetitions)
+    return {
+        (rep, n, method): LearningUnit(config, rep, int(rep_seed), n, method)
+        for rep, rep_seed in enumerate(rep_seeds)
+        for n in config.sample_sizes
+        for method in config.methods
+    }
+
+
+def fit_unit(unit: LearningUnit, seed: int = 0, advance=None) -> dict:
+    """The record of one :class:`LearningUnit`: its layout and samples drawn again from the
+    repetition's seed (the same for every method), the learner fitted, its policy agreement.
+
+    Every seed derives from ``unit.rep_seed`` (:func:`pmirl.gridworld.learners.derived_seed`);
+    the work unit's ``seed`` is not used, so the records are the same wherever the unit runs.
+    ``advance`` (in this process) names the fit on the progress bar and advances it.
+    """
+    config, rep, n, method = unit.config, unit.repetition, unit.n_samples, unit.method
+    if advance is not None:
+        advance(
+            0,
+            description=f"{METHOD_LABELS[method]}, n={n}, layout {rep + 1}/{config.n_repetitions}",
+        )
+    layout_seed = derived_seed(unit.rep_seed, 0)
+    layout = make_layout(config, layout_seed)
+    model, theta = truth_model(config, layout)
+    demos = expert_samples(config, layout, n, derived_seed(unit.rep_seed, 1, n))
+    fit_seed = derived_seed(unit.rep_seed, 2, n)
+    if method == "birl":
+        res = fit_birl(config, birl_mdp(config), demos, fit_seed)
+    elif method == "mce_irl":
+        res = fit_mce(config, demos)
+    else:
+        res = fit_modular(config, layout, demos, method == "modular_free", fit_seed)
+    q = res.pop("q")
+    record = {
+        "method": method,
+        "repetition": rep,
+        "layout_seed": layout_seed,
+        "n_samples": n,
+        "distinct_states": int(np.unique(demos.groups["state"]).size),
+        "agreement": policy_agreement(true_q(layout, model, theta), q),
+        **res,
+    }
+    if advance is not None:
+        advance()
+    return record
+
+
 # ----- the experiment -------------------------------------------------------------------------
 
 
 def run(config: Config | None, out: Path | str, progress: bool = True) -> ExperimentResult:
     """Run the Figure 4.2 reproduction and write ``figure-4.2.{png,csv,json,md}`` into ``out``.
+
+    Every fit (repetition x sample size x method, :func:`learning_units`) is a work unit
+    (:func:`pmirl.parallel.map_units`): in this process, one after another, or on the Dask
+    cluster of an enclosing :func:`pmirl.parallel.cluster` block; the records are the same.
 
     Args:
         config: the settings (None: the defaults).
@@ -298,45 +376,10 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    mdp = birl_mdp(config) if "birl" in config.methods else None
-    records: list[dict] = []
-    rep_seeds = spawn_seeds(config.seed, config.n_repetitions)
-    total = config.n_repetitions * len(config.sample_sizes) * len(config.methods)
-    with _common.progress(total, "Figure 4.2", progress) as advance:
-        for rep, rep_seed in enumerate(rep_seeds):
-            layout_seed = derived_seed(rep_seed, 0)
-            layout = make_layout(config, layout_seed)
-            model, theta = truth_model(config, layout)
-            q_true = true_q(layout, model, theta)
-            for n in config.sample_sizes:
-                demos = expert_samples(config, layout, n, derived_seed(rep_seed, 1, n))
-                distinct = int(np.unique(demos.groups["state"]).size)
-                for method in config.methods:
-                    advance(
-                        0,
-                        description=f"{METHOD_LABELS[method]}, n={n}, "
-                        f"layout {rep + 1}/{config.n_repetitions}",
-                    )
-                    fit_seed = derived_seed(rep_seed, 2, n)
-                    if method == "birl":
-                        res = fit_birl(config, mdp, demos, fit_seed)
-                    elif method == "mce_irl":
-                        res = fit_mce(config, demos)
-                    else:
-                        res = fit_modular(config, layout, demos, method == "modular_free", fit_seed)
-                    q = res.pop("q")
-                    records.append(
-                        {
-                            "method": method,
-                            "repetition": rep,
-                            "layout_seed": layout_seed,
-                            "n_samples": n,
-                            "distinct_states": distinct,
-                            "agreement": policy_agreement(q_true, q),
-                            **res,
-                        }
-                    )
-                    advance()
+    units = learning_units(config)
+    with _common.progress(len(units), "Figure 4.2", progress) as advance:
+        done = map_units(fit_unit, units, advance=advance, steps=dict.fromkeys(units, 1))
+    records = list(done.values())
     rows = summarize(config, records)
     reach = reach_sizes(config, rows)
     wall = time.perf_counter() - start
