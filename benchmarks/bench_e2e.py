@@ -4,7 +4,9 @@ Each command runs in its own process (``pmirl ...``, see :data:`LAUNCH`), in the
 after another in this run:
 
 - *reference* (with ``--reference-src DIR``): an older checkout's ``src`` (e.g. made with
-  ``git worktree add --detach DIR COMMIT``) first on ``PYTHONPATH``: the previous code path;
+  ``git worktree add --detach DIR COMMIT``) first on ``PYTHONPATH``: the previous code path,
+  compilation cache off; *reference, cold cache* / *reference, warm cache*: the same code with
+  a cache folder of its own, new and then again (a fair reference for the *warm cache* runs);
 - *no cache, 1 thread*: this code with the compilation cache off (``PMIRL_JAX_CACHE=off``) and
   the fits one at a time (``PMIRL_THREADS=1``);
 - *cold cache*: a new, empty cache folder; fits on the cores;
@@ -17,8 +19,10 @@ after. The JSON of each run is kept (``--out``) so that results can be compared.
 
 Run: ``python benchmarks/bench_e2e.py --data ../shared/data/vr-walking [--study DIR]
 [--reference-src DIR] [--src DIR] [--commands table-4.2 table-4.1 demo demo-study]
-[--variants ...]`` (``--src``: a snapshot of this checkout's ``src``, so that edits made
-while it runs do not enter the measurement)
+[--variants ...] [--rounds N]`` (``--src``: a snapshot of this checkout's ``src``, so that
+edits made while it runs do not enter the measurement; ``--rounds``: the variants again, in
+turn, so that a change of the machine's load hits all of them; a *warm* variant is warm only
+after its *cold* one)
 (``--study``: a larger study in the vr-walking layout, e.g. ``pmirl simulate --subjects 22``,
 for ``demo-study``).
 """
@@ -28,13 +32,22 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-VARIANTS = ("reference", "no cache, 1 thread", "cold cache", "warm cache", "warm cache, 1 thread")
+VARIANTS = (
+    "reference",
+    "reference, cold cache",
+    "reference, warm cache",
+    "no cache, 1 thread",
+    "cold cache",
+    "warm cache",
+    "warm cache, 1 thread",
+)
 LAUNCH = "from pmirl.cli import main; main()"
 """The command line of a run (``pmirl ARGS``, importing pmirl from ``PYTHONPATH`` first)."""
 
@@ -63,6 +76,9 @@ def variant_env(
     if variant == "reference":
         env["PYTHONPATH"] = str(reference_src)
         env["PMIRL_JAX_CACHE"] = "off"
+    elif variant.startswith("reference"):
+        env["PYTHONPATH"] = str(reference_src)
+        env["PMIRL_JAX_CACHE"] = str(cache.with_name(cache.name + "-reference"))
     elif variant == "no cache, 1 thread":
         env["PMIRL_JAX_CACHE"] = "off"
         env["PMIRL_THREADS"] = "1"
@@ -110,6 +126,26 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def summary(rows: list[dict]) -> str:
+    """Per command and variant: the runs, median wall and CPU seconds, the loads seen."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["command"], r["variant"]), []).append(r)
+    lines = [
+        "| command | variant | runs | median wall s | median CPU s | load range |",
+        "| --- | --- | ---: | ---: | ---: | --- |",
+    ]
+    for (command, variant), runs in groups.items():
+        loads = [x for r in runs for x in r["load"]]
+        lines.append(
+            f"| {command} | {variant} | {len(runs)} | "
+            f"{statistics.median(r['wall'] for r in runs):.1f} | "
+            f"{statistics.median(r['cpu'] for r in runs):.1f} | "
+            f"{min(loads):.1f} to {max(loads):.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", help="the vr-walking folder (for table-4.2)")
@@ -123,6 +159,12 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     parser.add_argument("--out", type=Path, default=None, help="keep outputs and logs here")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="run the variants this many times, alternating (the summary shows medians)",
+    )
     args = parser.parse_args(argv)
     variants = [v for v in args.variants if v != "reference" or args.reference_src]
     out = args.out or Path(tempfile.mkdtemp(prefix="pmirl-bench-e2e-"))
@@ -133,8 +175,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"skipping {name}: no --data / --study", file=sys.stderr)
             continue
         cache = out / f"cache-{name}"  # a new folder per command: its cold run is cold
-        for variant in variants:
-            tag = f"{name}-{variant.replace(' ', '-').replace(',', '')}"
+        for round_, variant in ((r, v) for r in range(args.rounds) for v in variants):
+            if round_ and "cold" in variant:
+                continue  # a cache is cold once
+            tag = f"{name}-{variant.replace(' ', '-').replace(',', '')}-{round_}"
             cmd = command_args(name, args.data, args.study, out / tag)
             env = variant_env(variant, cache, args.reference_src, args.src)
             run = timed(cmd, env, out / f"{tag}.log")
@@ -147,6 +191,9 @@ def main(argv: list[str] | None = None) -> None:
             )
     print(f"\nOutputs and logs: {out}\n")
     print(table(rows))
+    if args.rounds > 1:
+        print("\nMedians over the rounds:\n")
+        print(summary(rows))
 
 
 if __name__ == "__main__":

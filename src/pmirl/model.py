@@ -153,18 +153,20 @@ class ModularModel:
     def unpack(self, theta):
         """Per-module arrays ``rewards, discounts, radii`` ([M] each) and ``eta`` from ``theta``.
 
-        Works on NumPy and JAX arrays alike (it is used inside jit-compiled objectives).
+        Works on NumPy and JAX arrays alike (it is used inside jit-compiled objectives). A
+        NumPy ``theta`` gives NumPy arrays (eager JAX would dispatch one small computation per
+        parameter, about a millisecond each: seconds in a study's scoring of its fits).
         """
-        rewards, discounts, radii = (jnp.asarray(a) for a in self._base_arrays())
+        numpy = isinstance(theta, np.ndarray)
+        rewards, discounts, radii = (a if numpy else jnp.asarray(a) for a in self._base_arrays())
+        arrays = {"reward": rewards, "discount": discounts, "radius": radii}
         for j, (i, kind, _) in enumerate(self._layout()):
-            if kind == "reward":
-                rewards = rewards.at[i].set(theta[j])
-            elif kind == "discount":
-                discounts = discounts.at[i].set(theta[j])
+            if numpy:
+                arrays[kind][i] = theta[j]
             else:
-                radii = radii.at[i].set(theta[j])
+                arrays[kind] = arrays[kind].at[i].set(theta[j])
         eta = 1.0 if self.estimate_eta else self.eta
-        return rewards, discounts, radii, eta
+        return arrays["reward"], arrays["discount"], arrays["radius"], eta
 
     def pack(
         self,

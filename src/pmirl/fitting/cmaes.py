@@ -90,7 +90,7 @@ def fit_cmaes(
 
     def batch_cost(us):
         us = np.asarray(us, dtype=np.float64)
-        _, penalized = objective.batch(np.stack([to_x(u) for u in us]))
+        _, penalized = objective.batch(to_x(us))  # row by row the same as each to_x(u)
         cost = -penalized
         cost = np.where(np.isfinite(cost), cost, np.inf)
         i = int(np.argmin(cost))
