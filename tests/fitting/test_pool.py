@@ -148,6 +148,6 @@ def test_switch_interval_is_short_while_pools_run_and_restored_after():
         range(3),
         threads=2,
     )
-    assert all(v == min(SWITCH_INTERVAL_S, before) for row in seen for v in row)
+    assert all(v == pytest.approx(min(SWITCH_INTERVAL_S, before)) for row in seen for v in row)
     assert sys.getswitchinterval() == before
     assert thread_map(lambda _: sys.getswitchinterval(), range(2), threads=1) == [before] * 2
