@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -11,18 +12,21 @@ from pmirl.experiments import arbitration
 from pmirl.navigation.rules import RuleFits
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
+def tiny_config(root):
     from pmirl.navigation.simulate import simulate_to_folder
 
-    root = tmp_path_factory.mktemp("arbitration")
     paths = simulate_to_folder((4,), 2, 3, 7, root / "synthetic", max_steps=60)
-    config = arbitration.Config(
+    return arbitration.Config(
         data=paths["vr_walking"],
         fits=RuleFits(folds=2, n_starts=1, cmaes_evaluations=300),
         walks_per_trial=1,
     )
-    result = arbitration.run(config, root / "out", progress=False)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("arbitration")
+    result = arbitration.run(tiny_config(root), root / "out", progress=False)
     assert result.files["json"] == root / "out" / "arbitration.json"
     return result.summary, root / "out"
 
@@ -71,3 +75,34 @@ def test_config_errors():
         arbitration.Config(data=".", fits=RuleFits(folds=1))
     only = arbitration.Config(data=".", fits=RuleFits(rules=("schedule",)))
     assert only.rules == ("sum", "schedule")  # the reference is always compared
+
+
+def test_every_rule_fit_is_a_work_unit_and_a_dask_cluster_gives_the_same_results(tiny, tmp_path):
+    """Per task: the pooled fit, its 2 folds, and each of 2 subjects' fit and 2 folds (9 units)
+    on a real 2-worker cluster give the same rows, fits and walks as in this process."""
+    distributed = pytest.importorskip("distributed")
+    from _cluster import on_local_cluster, untimed
+
+    from pmirl.data.io import load_trials
+    from pmirl.navigation.arbitration_study import task_jobs
+    from pmirl.navigation.decisions import decisions
+    from pmirl.report import to_jsonable
+
+    here, _ = tiny
+    config = tiny_config(tmp_path)
+    trials, _ = load_trials(config.data, None, None, None, None)
+    data, _ = decisions(trials, config.navigation)
+    jobs = task_jobs(data, config.study, 0)
+    assert sorted(map(str, jobs)) == sorted(
+        str((by, s, *k))
+        for by, s in (("pooled", None), ("subject", "1"), ("subject", "2"))
+        for k in (("fit",), ("fold", 0), ("fold", 1))
+    )
+    again = pickle.loads(pickle.dumps(jobs))  # workers in other processes get them
+    fold = ("pooled", None, "fold", 1)
+    np.testing.assert_array_equal(again[fold].weights, jobs[fold].weights)
+    with on_local_cluster() as client, distributed.get_task_stream(client) as stream:
+        there = arbitration.run(config, tmp_path / "out", progress=False).summary
+    assert len(stream.data) == len(jobs)
+    for part in ("rows", "fits", "walks", "humans"):
+        assert untimed(to_jsonable(there[part])) == untimed(to_jsonable(here[part])), part

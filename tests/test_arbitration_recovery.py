@@ -13,14 +13,21 @@ from pmirl.navigation.arbitration_study import confusion, parsimonious_winner, t
 from pmirl.navigation.rules import RuleFits, rule_model
 from pmirl.navigation.synthetic import StudySize
 
+REDUCED = dict(
+    n_datasets=1,
+    size=StudySize(n_subjects=4, n_trials=4, max_steps=40),
+    fits=RuleFits(("sum", "state-weights"), folds=2, n_starts=1),
+)
 
-def test_reduced_recovery_writes_a_confusion_matrix(tmp_path):
-    config = recovery.Config(
-        n_datasets=1,
-        size=StudySize(n_subjects=4, n_trials=4, max_steps=40),
-        fits=RuleFits(("sum", "state-weights"), folds=2, n_starts=1),
-    )
-    result = recovery.run(config, tmp_path, progress=False)
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("arbitration-recovery")
+    return out, recovery.run(recovery.Config(**REDUCED), out, progress=False)
+
+
+def test_reduced_recovery_writes_a_confusion_matrix(reduced):
+    tmp_path, result = reduced
     saved = json.loads((tmp_path / "confusion.json").read_text())
     assert saved["rules"] == ["sum", "state-weights"]
     matrix = np.asarray(saved["matrix"])
@@ -39,6 +46,21 @@ def test_reduced_recovery_writes_a_confusion_matrix(tmp_path):
     assert {"target.midpoint", "obstacle.slope", "path.reward"} <= names
     assert (tmp_path / "confusion.png").stat().st_size > 0
     assert "generating" in (tmp_path / "arbitration-recovery.md").read_text()
+
+
+def test_each_data_set_is_a_work_unit_and_a_dask_cluster_gives_the_same_results(reduced, tmp_path):
+    """The 2 rules x 1 data set on a real 2-worker cluster: the same records and recovery."""
+    distributed = pytest.importorskip("distributed")
+    from _cluster import on_local_cluster, untimed
+
+    from pmirl.report import to_jsonable
+
+    _, here = reduced
+    with on_local_cluster() as client, distributed.get_task_stream(client) as stream:
+        there = recovery.run(recovery.Config(**REDUCED), tmp_path, progress=False)
+    assert len(stream.data) == 2  # one unit per data set (its folds run inside it)
+    for part in ("datasets", "recovery", "confusion"):
+        assert untimed(to_jsonable(there[part])) == untimed(to_jsonable(here[part])), part
 
 
 def test_true_parameters_fit_each_rule():

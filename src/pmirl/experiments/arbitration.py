@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +49,7 @@ from pmirl.data.io import load_trials
 from pmirl.data.trial import Trial
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.arbitration_study import (
+    BY,
     LOO_COLUMNS,
     RuleStudy,
     bayes_missing,
@@ -58,10 +58,12 @@ from pmirl.navigation.arbitration_study import (
     loo_rules,
     pooled_results,
     subject_results,
+    task_jobs,
 )
 from pmirl.navigation.decisions import NavigationConfig, decisions
-from pmirl.navigation.rules import RuleFits, settings_from
+from pmirl.navigation.rules import RuleFits, run_rules_job, settings_from
 from pmirl.navigation.simulate import SAMPLING, trial_hits
+from pmirl.parallel import map_units
 from pmirl.population.data import groups_from_trials
 from pmirl.population.infer import Sampler
 from pmirl.report import (
@@ -75,7 +77,6 @@ from pmirl.report import (
 )
 
 STEM = "arbitration"
-BY = ("pooled", "subject")
 ROW_COLUMNS = (
     "task",
     "rule",
@@ -358,19 +359,6 @@ def markdown(rows: list[dict], human: dict) -> str:
 # ----- the experiment ----------------------------------------------------------------------------
 
 
-def _n_steps(config: Config, trials: Sequence[Trial], tasks: Sequence[int]) -> int:
-    """Progress steps: one per cross-validation fold (pooled, and per subject)."""
-    total = 0
-    for task in tasks:
-        mine = [t for t in trials if t.task == task]
-        if "pooled" in config.by:
-            total += min(config.fits.folds, len(mine))
-        if "subject" in config.by and config.subject_cv:
-            for s in {t.subject for t in mine}:
-                total += min(config.fits.folds, sum(t.subject == s for t in mine))
-    return total
-
-
 def _scene_walks(walks: list[dict], task: int) -> tuple[Trial, dict[str, Trial]]:
     """The first human trial of ``task`` and the first pooled walk of each rule through it."""
     mine = [w for w in walks if w["task"] == task and w["by"] in ("pooled", "human")]
@@ -387,6 +375,11 @@ def _scene_walks(walks: list[dict], task: int) -> tuple[Trial, dict[str, Trial]]
 def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentResult:
     """Run the comparison (module docstring) and write its outputs into ``out``.
 
+    Every rule-set fit (per task: pooled, each cross-validation fold, each subject and its
+    folds) is a work unit (:func:`_fit_all`): in this process, or on the Dask cluster of an
+    enclosing :func:`pmirl.parallel.cluster` block, with the same results; the walks and LOO
+    run here.
+
     Returns:
         The result; its summary (the JSON content): ``settings``, ``rows``
         (:data:`ROW_COLUMNS`), ``humans`` (hits per task), ``fits`` (every fit's parameters, per
@@ -399,20 +392,22 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
         config.data, config.subjects, config.tasks, config.drop_first, config.drop_last
     )
     tasks = sorted({t.task for t in trials})
+    humans = {task: [t for t in trials if t.task == task] for task in tasks}
+    data = {task: decisions(humans[task], config.navigation)[0] for task in tasks}
+    seeds = dict(zip(tasks, spawn_seeds(config.seed, len(tasks)), strict=True))
+    done = _fit_all(config, data, seeds, progress)
     rows, fits, walks, human = [], [], [], {}
-    seeds = spawn_seeds(config.seed, len(tasks))
-    with _progress(_n_steps(config, trials, tasks), progress) as advance:
-        for task, seed in zip(tasks, seeds, strict=True):
-            humans = [t for t in trials if t.task == task]
-            data, _ = decisions(humans, config.navigation)
-            mine = human_records(task, humans)
-            human[task] = hit_columns(mine)
-            walks += mine
-            for by, runner in (("pooled", pooled_results), ("subject", subject_results)):
-                if by in config.by:
-                    r, f, w = runner(task, humans, data, config.study, seed, advance)
-                    rows, fits, walks = rows + r, fits + f, walks + w
-            _add_loo(config, rows, task, humans, data)
+    for task in tasks:
+        mine = human_records(task, humans[task])
+        human[task] = hit_columns(mine)
+        walks += mine
+        for by, runner in (("pooled", pooled_results), ("subject", subject_results)):
+            if by in config.by:
+                r, f, w = runner(
+                    task, humans[task], data[task], config.study, seeds[task], done[task]
+                )
+                rows, fits, walks = rows + r, fits + f, walks + w
+        _add_loo(config, rows, task, humans[task], data[task])
     files = _write(config, out, rows, human, fits, walks)
     summary = {
         "settings": {**to_jsonable(dataclasses.asdict(config)), "read": report.to_dict()},
@@ -440,8 +435,18 @@ def _add_loo(config: Config, rows: list[dict], task: int, humans, data) -> None:
             r.setdefault(column, None)
 
 
-def _progress(total: int, enabled: bool):
-    return progress(total, "arbitration rules: folds", enabled)
+def _fit_all(config: Config, data: dict, seeds: dict, enabled: bool) -> dict:
+    """Every task's fits (:func:`pmirl.navigation.arbitration_study.task_jobs`) as work units of
+    one :func:`pmirl.parallel.map_units` call (in this process, or on the Dask cluster of an
+    enclosing :func:`pmirl.parallel.cluster` block), by task."""
+    jobs = {
+        (task, *key): job
+        for task in data
+        for key, job in task_jobs(data[task], config.study, seeds[task], config.by).items()
+    }
+    with progress(len(jobs), "arbitration rules: fits", enabled) as advance:
+        done = map_units(run_rules_job, jobs, advance=advance)
+    return {task: {k[1:]: v for k, v in done.items() if k[0] == task} for task in data}
 
 
 def _write(config: Config, out: Path, rows, human, fits, walks) -> dict[str, Path]:

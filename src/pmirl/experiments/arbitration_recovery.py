@@ -39,12 +39,13 @@ from pmirl.navigation.arbitration_study import (
     TRUE_PARAMETERS,
     RuleRecovery,
     confusion,
-    one_dataset,
+    dataset_unit,
     recovery_summary,
 )
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.rules import RuleFits
 from pmirl.navigation.synthetic import StudySize
+from pmirl.parallel import map_units
 
 STEM = "arbitration-recovery"
 RECOVERY_COLUMNS = ("rule", "dataset", "parameter", "true", "fitted")
@@ -177,19 +178,23 @@ def markdown(result: dict, summary: list[dict]) -> str:
 
 
 def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentResult:
-    """Run the model recovery (module docstring) and write its outputs into ``out``."""
+    """Run the model recovery (module docstring) and write its outputs into ``out``.
+
+    Each data set (generating rule x index: generated, every rule cross-validated, its own rule
+    fitted) is a work unit (:func:`pmirl.navigation.arbitration_study.dataset_unit`): in this
+    process, or on the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block; its
+    seed is the one the serial loop gave it, so the results are the same.
+    """
     start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    records, rows = [], []
     seeds = report.spawn_seeds(config.seed, len(config.rules) * config.n_datasets)
-    jobs = [(rule, i) for rule in config.rules for i in range(config.n_datasets)]
-    with _progress(len(jobs), progress) as advance:
-        for (rule, i), seed in zip(jobs, seeds, strict=True):
-            record, recovery = one_dataset(rule, i, config.recovery, seed)
-            records.append(record)
-            rows += recovery
-            advance()
+    keys = [(rule, i) for rule in config.rules for i in range(config.n_datasets)]
+    units = {key: (*key, config.recovery, int(seed)) for key, seed in zip(keys, seeds, strict=True)}
+    with _progress(len(units), progress) as advance:
+        done = map_units(dataset_unit, units, advance=advance)
+    records = [record for record, _ in done.values()]
+    rows = [row for _, recovery in done.values() for row in recovery]
     result = confusion(records, config.rules)
     result["matrix_by_cv"] = confusion(records, config.rules, "winner_by_cv")["matrix"]
     result["tie_se"] = config.tie_se

@@ -25,21 +25,29 @@ from pmirl.data.trial import Trial
 from pmirl.fitting import FitResult
 from pmirl.model import ModularModel
 from pmirl.navigation.agents import ModularAgent
-from pmirl.navigation.decisions import NavigationConfig, decisions
+from pmirl.navigation.decisions import NavigationConfig, NavigationDecisions, decisions
 from pmirl.navigation.evaluate import trial_keys
 from pmirl.navigation.rules import (
     RuleFits,
+    RulesJob,
     cross_validate,
     fit_rules,
+    fold_jobs,
+    held_out_scores,
     per_trial,
     rule_model,
+    run_rules_job,
     scores,
 )
 from pmirl.navigation.scenes import generate_scene
 from pmirl.navigation.simulate import DEFAULT_ETA, SAMPLING, agent_walks, trial_hits, walk
+from pmirl.parallel import map_units
 from pmirl.population.compare import paired_difference
 from pmirl.report import spawn_seeds
 from pmirl.thesis import FIGURE_4_4
+
+BY = ("pooled", "subject")
+"""The groupings of the rule fits: all subjects' decisions of a task, or each subject's."""
 
 
 @dataclass(frozen=True)
@@ -227,11 +235,56 @@ def _fit_summary(task, by, subject, fits: dict[str, FitResult]) -> list[dict]:
     ]
 
 
-def pooled_results(task, humans, data, settings: RuleStudy, seed: int, advance=None):
-    """Rows, fit summaries and walks of the pooled fits of one task."""
+def group_jobs(data: NavigationDecisions, fits: RuleFits, seed: int, cv: bool) -> dict:
+    """The work units of one group's fits (:class:`pmirl.navigation.rules.RulesJob`): every
+    rule on all its decisions (key ``("fit",)``) and, with ``cv``, each fold's refit
+    (``("fold", f)``, :func:`pmirl.navigation.rules.fold_jobs`)."""
+    jobs: dict = {("fit",): RulesJob(data, fits, seed)}
+    if cv:
+        jobs.update({("fold", f): job for f, job in fold_jobs(data, fits, seed)[1].items()})
+    return jobs
+
+
+def _group_cv(data: NavigationDecisions, fits: RuleFits, seed: int, done, prefix) -> dict:
+    """The held-out scores of one group from its fold refits ``done[(*prefix, "fold", f)]``."""
+    folds, jobs = fold_jobs(data, fits, seed)
+    return held_out_scores(data, fits, folds, {f: done[(*prefix, "fold", f)] for f in jobs})
+
+
+def subject_index(data: NavigationDecisions) -> dict[str, np.ndarray]:
+    """Each subject's rows of ``data``, in sorted subject order."""
+    subject = np.asarray(data.groups["subject"]).astype(str)
+    return {str(s): np.flatnonzero(subject == s) for s in sorted(set(subject))}
+
+
+def task_jobs(data: NavigationDecisions, settings: RuleStudy, seed: int, by=BY) -> dict:
+    """Every fit of one task as a work unit, by ``("pooled", None, ...)`` and
+    ``("subject", s, ...)`` keys (:func:`group_jobs`; per subject, cross-validated with
+    ``settings.subject_cv``)."""
+    jobs = {}
+    if "pooled" in by:
+        pooled = group_jobs(data, settings.fits, seed, True)
+        jobs.update({("pooled", None, *k): job for k, job in pooled.items()})
+    if "subject" in by:
+        for s, index in subject_index(data).items():
+            mine = group_jobs(data.subset(index), settings.fits, seed, settings.subject_cv)
+            jobs.update({("subject", s, *k): job for k, job in mine.items()})
+    return jobs
+
+
+def task_fits(data, settings: RuleStudy, seed: int, by=BY, advance=None) -> dict:
+    """The results of :func:`task_jobs` (:func:`pmirl.parallel.map_units`: in this process, or on
+    the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block)."""
+    return map_units(run_rules_job, task_jobs(data, settings, seed, by), advance=advance)
+
+
+def pooled_results(task, humans, data, settings: RuleStudy, seed: int, done=None):
+    """Rows, fit summaries and walks of the pooled fits of one task (``done``: the task's
+    :func:`task_fits`, computed here when None)."""
+    done = task_fits(data, settings, seed, ("pooled",)) if done is None else done
     keys = trial_keys(data)
-    fits = fit_rules(data, settings.fits, seed)
-    cv = cross_validate(data, settings.fits, seed, advance)
+    fits = done[("pooled", None, "fit")]
+    cv = _group_cv(data, settings.fits, seed, done, ("pooled", None))
     rows, walks = [], []
     seeds = spawn_seeds(seed + 101, len(humans))
     for rule, fit in fits.items():
@@ -242,32 +295,34 @@ def pooled_results(task, humans, data, settings: RuleStudy, seed: int, advance=N
     return rows, _fit_summary(task, "pooled", None, fits), walks
 
 
-def subject_results(task, humans, data, settings: RuleStudy, seed: int, advance=None):
+def subject_results(task, humans, data, settings: RuleStudy, seed: int, done=None):
     """Rows (summed over subjects), fit summaries and walks of the per-subject fits of one
     task; with ``settings.subject_cv`` each subject is cross-validated over its own trials (else
-    the rows' cross-validated columns are NaN)."""
+    the rows' cross-validated columns are NaN). ``done``: the task's :func:`task_fits`
+    (computed here when None)."""
+    done = task_fits(data, settings, seed, ("subject",)) if done is None else done
     keys = trial_keys(data)
-    subject = np.asarray(data.groups["subject"]).astype(str)
-    cv = {
-        r: {"log_likelihood": np.zeros(len(data)), "angle": np.zeros(len(data))}
-        for r in settings.fits.rules
-    }
-    fits, summaries, angle = {}, [], {r: np.zeros(len(data)) for r in settings.fits.rules}
-    for s in sorted(set(subject)):
-        index = np.flatnonzero(subject == s)
+    rules = settings.fits.rules
+    cv = {r: {"log_likelihood": np.zeros(len(data)), "angle": np.zeros(len(data))} for r in rules}
+    fits, summaries, angle = {}, [], {r: np.zeros(len(data)) for r in rules}
+    for s, index in subject_index(data).items():
         part = data.subset(index)
-        fits[s] = fit_rules(part, settings.fits, seed)
+        fits[s] = done[("subject", s, "fit")]
         for rule, fit in fits[s].items():
             angle[rule][index] = scores(fit, part)["angular_difference_deg"]
-        held_out = cross_validate(part, settings.fits, seed, advance) if settings.subject_cv else {}
-        for rule in settings.fits.rules:
+        held_out = (
+            _group_cv(part, settings.fits, seed, done, ("subject", s))
+            if settings.subject_cv
+            else {}
+        )
+        for rule in rules:
             nan = np.full(index.size, np.nan)
             cv[rule]["log_likelihood"][index] = held_out.get(rule, {}).get("log_likelihood", nan)
             cv[rule]["angle"][index] = held_out.get(rule, {}).get("angle", nan)
         summaries += _fit_summary(task, "subject", s, fits[s])
     rows, walks = [], []
     seeds = spawn_seeds(seed + 202, len(humans))
-    for rule in settings.fits.rules:
+    for rule in rules:
         mine = walk_records(
             task,
             rule,
@@ -405,6 +460,13 @@ def one_dataset(
         "winner": parsimonious_winner(trials, sizes, settings.tie_se),
     }
     return record, recovery
+
+
+def dataset_unit(unit: tuple, seed: int = 0) -> tuple[dict, list[dict]]:
+    """:func:`one_dataset` of ``unit = (rule, index, settings, seed)``: a work unit
+    (:func:`pmirl.parallel.map_units`) with its own seed (the unit's ``seed`` is not used)."""
+    rule, index, settings, own_seed = unit
+    return one_dataset(rule, index, settings, own_seed)
 
 
 def parsimonious_winner(

@@ -17,7 +17,7 @@ The other rules use multi-start L-BFGS-B with the exact JAX gradient.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from pmirl.navigation.decisions import NavigationDecisions
 from pmirl.navigation.evaluate import decision_scores, trial_folds, trial_keys
 from pmirl.navigation.fit import FitSettings, fit_decisions, navigation_model, policy_eta
 from pmirl.objective import Objective
+from pmirl.parallel import map_units
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,30 +180,78 @@ def scores(fit: FitResult, data: NavigationDecisions) -> dict[str, np.ndarray]:
     return decision_scores(q, policy_eta(fit.model, fit.params), data)
 
 
+@dataclasses.dataclass(frozen=True)
+class RulesJob:
+    """Every rule of ``settings`` fitted to ``data`` (:func:`fit_rules`): one work unit
+    (:func:`pmirl.parallel.map_units` with :func:`run_rules_job`).
+
+    Attributes:
+        data: the decisions.
+        settings: which rules and how.
+        seed: the fits' seed (part of the unit: the same wherever it runs).
+        weights: per-decision weights (0 leaves a decision out: a cross-validation fold).
+    """
+
+    data: NavigationDecisions
+    settings: RuleFits
+    seed: int
+    weights: np.ndarray | None = None
+
+
+def run_rules_job(job: RulesJob, seed: int = 0) -> dict[str, FitResult]:
+    """The fits of one :class:`RulesJob` (its own seed; ``seed``, the unit's, is not used)."""
+    return fit_rules(job.data, job.settings, job.seed, job.weights)
+
+
+def fold_jobs(
+    data: NavigationDecisions, settings: RuleFits, seed: int
+) -> tuple[np.ndarray, dict[int, RulesJob]]:
+    """The trials' folds (K of whole trials, at most one per trial) and each fold's refit
+    (the other folds' decisions, seed ``seed + 1 + fold``)."""
+    n_trials = np.unique(trial_keys(data)).size
+    folds = trial_folds(data, min(settings.folds, n_trials), seed)
+    jobs = {
+        int(f): RulesJob(data, settings, seed + 1 + int(f), (folds != f).astype(float))
+        for f in np.unique(folds)
+    }
+    return folds, jobs
+
+
+def held_out_scores(
+    data: NavigationDecisions,
+    settings: RuleFits,
+    folds: np.ndarray,
+    fold_fits: Mapping[int, dict[str, FitResult]],
+) -> dict[str, dict[str, np.ndarray]]:
+    """Every rule's per-decision scores on each fold's held-out decisions, from the fold's
+    refit (:func:`fold_jobs`)."""
+    out = {
+        r: {"log_likelihood": np.zeros(len(data)), "angle": np.zeros(len(data))}
+        for r in settings.rules
+    }
+    for f, fits in fold_fits.items():
+        test = np.flatnonzero(folds == f)
+        held_out = data.subset(test)
+        for rule, fit in fits.items():
+            s = scores(fit, held_out)
+            out[rule]["log_likelihood"][test] = s["log_likelihood"]
+            out[rule]["angle"][test] = s["angular_difference_deg"]
+    return out
+
+
 def cross_validate(
     data: NavigationDecisions,
     settings: RuleFits,
     seed: int,
     advance: Callable[[], None] | None = None,
 ) -> dict[str, dict[str, np.ndarray]]:
-    """Held-out per-decision scores of every rule: K folds of whole trials, each refitted."""
-    n_trials = np.unique(trial_keys(data)).size
-    folds = trial_folds(data, min(settings.folds, n_trials), seed)
-    out = {
-        r: {"log_likelihood": np.zeros(len(data)), "angle": np.zeros(len(data))}
-        for r in settings.rules
-    }
-    for f in np.unique(folds):
-        test = np.flatnonzero(folds == f)
-        fits = fit_rules(data, settings, seed + 1 + int(f), weights=(folds != f).astype(float))
-        held_out = data.subset(test)
-        for rule, fit in fits.items():
-            s = scores(fit, held_out)
-            out[rule]["log_likelihood"][test] = s["log_likelihood"]
-            out[rule]["angle"][test] = s["angular_difference_deg"]
-        if advance is not None:
-            advance()
-    return out
+    """Held-out per-decision scores of every rule: K folds of whole trials, each refitted.
+
+    Each fold's refit is a work unit (:func:`pmirl.parallel.map_units`): in this process, or on
+    the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block.
+    """
+    folds, jobs = fold_jobs(data, settings, seed)
+    return held_out_scores(data, settings, folds, map_units(run_rules_job, jobs, advance=advance))
 
 
 def per_trial(values: np.ndarray, keys: np.ndarray) -> np.ndarray:
