@@ -35,7 +35,7 @@ format: ``task, walker, subject, trial, walk, sample, x, z``), ``figure-4.4-para
 
 The pieces shared with Figure 4.5 and the demo are in the library:
 :func:`pmirl.data.io.load_trials`, :func:`pmirl.navigation.fit.fit_tasks` /
-:class:`pmirl.navigation.fit.TaskFit`, :func:`pmirl.navigation.simulate.agent_walks`,
+:class:`pmirl.navigation.fit.TaskFit`, :func:`pmirl.navigation.simulate.agent_walk_jobs`,
 :func:`pmirl.navigation.simulate.count_hits`, :func:`pmirl.navigation.scenes.choose_scene`.
 """
 
@@ -53,8 +53,9 @@ from pmirl import report as _common
 from pmirl.data.trial import Trial
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.fit import TaskFit, tasks_of
+from pmirl.navigation.lockstep import walk_many
 from pmirl.navigation.scenes import choose_scene, scene_from_trial, subject_key
-from pmirl.navigation.simulate import SceneWalks, agent_walks, trial_hits
+from pmirl.navigation.simulate import SceneWalks, agent_walk_jobs, trial_hits
 from pmirl.report import spawn_seeds, write_csv
 from pmirl.thesis import FIGURE_4_4 as THESIS_PARAMETERS
 from pmirl.thesis import MODULE_NAMES, TASK_MODULES, TASK_NAMES
@@ -309,9 +310,9 @@ def _task_panel(config: Config, trials, task: int, fit: TaskFit, seed: int) -> d
     n_walks = _n_walks(config)
     walk_seeds = spawn_seeds(seed, len(humans) * n_walks)
     agent = fit.agent()
-    agents = []
+    jobs = []
     for j, human in enumerate(humans):
-        agents += agent_walks(
+        jobs += agent_walk_jobs(
             human,
             agent,
             config.navigation,
@@ -319,6 +320,7 @@ def _task_panel(config: Config, trials, task: int, fit: TaskFit, seed: int) -> d
             walk_seeds[j * n_walks : (j + 1) * n_walks],
             config.max_steps_factor,
         )
+    agents = walk_many(jobs, config.navigation)  # all of the task's walks in lockstep
     return {"task": task, "shown": shown, "humans": humans, "agents": agents, "fit": fit}
 
 

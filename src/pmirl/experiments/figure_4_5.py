@@ -2,7 +2,7 @@
 
 Section 4.2: "The number of targets hit should be large, and the number of obstacles hit should
 be small, when the corresponding module is active." For every human trial of a task, each agent
-walks the same scene (:func:`pmirl.navigation.simulate.agent_walks`: from the human's first
+walks the same scene (:func:`pmirl.navigation.simulate.agent_walk_jobs`: from the human's first
 kept position and heading, at the human's median step, until the end point or
 ``max_steps_factor`` times the human's steps) and its hits are counted the same way as the
 human's.
@@ -58,10 +58,11 @@ from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.agents import Agent, RandomAgent, ReflexAgent
 from pmirl.navigation.decisions import decisions
 from pmirl.navigation.fit import TaskFit, tasks_of
+from pmirl.navigation.lockstep import walk_many
 from pmirl.navigation.simulate import (
     SAMPLING,
     SceneWalks,
-    agent_walks,
+    agent_walk_jobs,
     median_step,
     trial_hits,
 )
@@ -356,13 +357,13 @@ def _walkers(config: Config, humans: list[Trial], fit: TaskFit | None) -> dict:
     return {name: walkers[name] for name in AGENTS if name in config.agents}
 
 
-def _trial_records(config: Config, task: int, human: Trial, walkers: dict, seed: int) -> list:
-    """The human's record and every agent walk's through the human's scene."""
-    records = [_record(task, "human", human, 0, human, config.count_after_last)]
+def _trial_jobs(config: Config, human: Trial, walkers: dict, seed: int) -> list[tuple]:
+    """Every agent walk through the human's scene: ``(agent name, walk index, job)``."""
     agent_seeds = dict(zip(AGENTS, spawn_seeds(seed, len(AGENTS)), strict=True))
+    jobs = []
     for name, (agent, sampling) in walkers.items():
         n = 1 if sampling == "greedy" else int(config.walks_per_trial)
-        walks = agent_walks(
+        walks = agent_walk_jobs(
             human,
             agent,
             config.navigation,
@@ -371,8 +372,22 @@ def _trial_records(config: Config, task: int, human: Trial, walkers: dict, seed:
             config.max_steps_factor,
             label=name,
         )
+        jobs += [(name, j, job) for j, job in enumerate(walks)]
+    return jobs
+
+
+def _task_records(config: Config, task: int, humans: list[Trial], walkers: dict, seed) -> list:
+    """Per human trial, its record and every agent walk's through its scene; the walks of
+    the whole task in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
+    seeds = spawn_seeds(seed, len(humans))
+    jobs = [_trial_jobs(config, h, walkers, s) for h, s in zip(humans, seeds, strict=True)]
+    walks = iter(walk_many([job for trial in jobs for _, _, job in trial], config.navigation))
+    records = []
+    for human, trial in zip(humans, jobs, strict=True):
+        records.append(_record(task, "human", human, 0, human, config.count_after_last))
         records += [
-            _record(task, name, human, j, w, config.count_after_last) for j, w in enumerate(walks)
+            _record(task, name, human, j, next(walks), config.count_after_last)
+            for name, j, _ in trial
         ]
     return records
 
@@ -387,9 +402,8 @@ def _walk_tasks(config, trials, tasks, fits, seed: int, step) -> tuple[list[dict
         walkers = _walkers(config, humans, fits[task] if fits else None)
         if "reflex" in walkers and config.reflex_sampling == "softmax":
             reflex_eta[str(task)] = walkers["reflex"][0].eta_used
-        for human, trial_seed in zip(humans, spawn_seeds(task_seed, len(humans)), strict=True):
-            records += _trial_records(config, task, human, walkers, trial_seed)
-            step()
+        records += _task_records(config, task, humans, walkers, task_seed)
+        step(len(humans))
     return records, reflex_eta
 
 

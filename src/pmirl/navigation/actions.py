@@ -49,13 +49,18 @@ class ActionSet:
             raise ValueError(f"n_actions must be >= 1, got {self.n_actions}")
         if not 0.0 <= self.max_turn_deg <= 180.0:
             raise ValueError(f"max_turn_deg must lie in [0, 180], got {self.max_turn_deg}")
+        angles = (
+            np.zeros(1)
+            if self.n_actions == 1
+            else np.linspace(-self.max_turn_deg, self.max_turn_deg, self.n_actions)
+        )
+        angles.flags.writeable = False  # computed once: a walk asks for it at every step
+        object.__setattr__(self, "_angles", angles)
 
     @property
     def angles_deg(self) -> np.ndarray:
-        """``[A]`` turn angles in degrees, left (negative) to right."""
-        if self.n_actions == 1:
-            return np.zeros(1)
-        return np.linspace(-self.max_turn_deg, self.max_turn_deg, self.n_actions)
+        """``[A]`` turn angles in degrees, left (negative) to right (read-only)."""
+        return self._angles
 
     def nearest(self, turn_deg) -> np.ndarray:
         """Index of the action whose angle is closest to each observed turn (degrees)."""

@@ -357,6 +357,7 @@ def path_points(
     how: str,
     lookahead_m: float = 1.0,
     progress: np.ndarray | None = None,
+    arc: np.ndarray | None = None,
 ) -> np.ndarray:
     """The path object (a point) for each position ``points [N, 2]`` (module docstring).
 
@@ -368,6 +369,8 @@ def path_points(
         progress: ``[N]`` arc-length progress of each position along the path (e.g. from
             :func:`track_path_progress`); None uses the unconstrained closest point
             (:func:`path_progress`).
+        arc: the path's :func:`path_arc_length`, when already computed (a walk asks at
+            every step).
 
     Returns:
         ``[N, 2]`` positions of the path object.
@@ -386,7 +389,7 @@ def path_points(
     progress = np.asarray(progress, dtype=np.float64).reshape(-1)
     if progress.shape != (points.shape[0],):
         raise ValueError(f"progress has shape {progress.shape}, expected ({points.shape[0]},)")
-    arc = path_arc_length(path)
+    arc = path_arc_length(path) if arc is None else arc
     if how == "lookahead":
         s = np.minimum(progress + lookahead_m, arc[-1])
         return np.stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])], axis=1)

@@ -42,7 +42,13 @@ import numpy as np
 from gymnasium import spaces
 
 from pmirl.navigation.actions import ActionSet, heading_of, heading_vector, wrap_deg
-from pmirl.navigation.scenes import ROOM_M, Scene, distance_to_polyline, generate_scene
+from pmirl.navigation.scenes import (
+    ROOM_M,
+    Scene,
+    distance_to_segments,
+    generate_scene,
+    polyline_segments,
+)
 
 ENV_ID = "pmirl/Navigation-v0"
 STEP_LENGTH_M = 0.19
@@ -166,7 +172,7 @@ class NavigationEnv(gym.Env):
         x, z = self._positions[-1]
         target = self._nearest(scene.targets, self.targets_present())
         obstacle = self._nearest(scene.obstacles, self.obstacles_present())
-        path_d = float(distance_to_polyline(self._positions[-1], scene.path)[0])
+        path_d = float(distance_to_segments(self._positions[-1], self._segments)[0])
         end_rel = scene.end - self._positions[-1]
         obs = np.array(
             [
@@ -215,6 +221,7 @@ class NavigationEnv(gym.Env):
                 "(the observation space depends on it)"
             )
         self.scene = scene
+        self._segments = polyline_segments(scene.path)
         self._positions = [np.asarray(scene.start, dtype=np.float64).copy()]
         self.heading_deg = float(np.mod(scene.start_heading_deg, 360.0)) % 360.0
         self.target_removed_at = np.full(len(scene.targets), -1, dtype=np.int64)
@@ -223,11 +230,22 @@ class NavigationEnv(gym.Env):
         return self._observation(), {"t": 0}
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        reward, terminated, truncated, info = self.advance(action)
+        return self._observation(), reward, terminated, truncated, info
+
+    def advance(self, action) -> tuple[float, bool, bool, dict]:
+        """:meth:`step` without the observation: ``(reward, terminated, truncated, info)``.
+
+        For walkers that read the state elsewhere (:func:`pmirl.navigation.simulate.walk`):
+        the observation costs about as much as the step itself.
+        """
         if self.scene is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
             raise RuntimeError("the episode is over: call reset()")
-        if not self.action_space.contains(action):
+        if not (type(action) is int and 0 <= action < self.action_space.n) and (
+            not self.action_space.contains(action)
+        ):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         scene = self.scene
         start = self._positions[-1]
@@ -247,7 +265,7 @@ class NavigationEnv(gym.Env):
             t_hit, o_hit = t_hit | t0, o_hit | o0
         self.target_removed_at[t_hit] = t
         self.obstacle_removed_at[o_hit] = t
-        on_path = bool(distance_to_polyline(point, scene.path)[0] <= self.path_radius)
+        on_path = bool(distance_to_segments(point, self._segments)[0] <= self.path_radius)
         at_end = bool(np.hypot(*(point - scene.end)) <= self.end_radius)
         reward = (
             self.target_reward * int(t_hit.sum())
@@ -265,7 +283,7 @@ class NavigationEnv(gym.Env):
             "on_path": on_path,
             "clamped": clamped,
         }
-        return self._observation(), float(reward), terminated, truncated, info
+        return float(reward), terminated, truncated, info
 
 
 def register_env() -> None:

@@ -140,12 +140,26 @@ class Scene:
 
 def distance_to_polyline(points, polyline) -> np.ndarray:
     """Distance ``[n]`` from each point ``[n, 2]`` to the polyline ``[P, 2]`` (its segments)."""
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return distance_to_segments(points, polyline_segments(polyline))
+
+
+def polyline_segments(polyline) -> tuple[np.ndarray, ...]:
+    """A polyline ``[P, 2]`` prepared for :func:`distance_to_segments`: its points, and the
+    segments' starts ``[S, 2]``, vectors ``[S, 2]`` and squared lengths ``[S]`` (computed once
+    for a walk's many queries)."""
     line = np.asarray(polyline, dtype=np.float64).reshape(-1, 2)
     if line.shape[0] == 1:
-        return np.linalg.norm(points - line[0], axis=1)
-    a, ab = line[:-1], np.diff(line, axis=0)
-    length2 = (ab * ab).sum(axis=1)
+        return (line,)
+    ab = np.diff(line, axis=0)
+    return line, line[:-1], ab, (ab * ab).sum(axis=1)
+
+
+def distance_to_segments(points, segments: tuple[np.ndarray, ...]) -> np.ndarray:
+    """:func:`distance_to_polyline` of a polyline prepared by :func:`polyline_segments`."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(segments) == 1:
+        return np.linalg.norm(points - segments[0][0], axis=1)
+    _, a, ab, length2 = segments
     rel = points[:, None, :] - a[None]
     u = np.where(length2 > 0, (rel * ab).sum(axis=2) / np.where(length2 > 0, length2, 1.0), 0.0)
     closest = a[None] + np.clip(u, 0.0, 1.0)[..., None] * ab[None]

@@ -56,7 +56,7 @@ from pmirl.navigation.decisions import (
     track_path_progress,
     trial_decisions,
 )
-from pmirl.navigation.env import STEP_LENGTH_M, NavigationEnv
+from pmirl.navigation.env import STEP_LENGTH_M
 from pmirl.navigation.scenes import Scene, generate_scene, scene_from_trial
 from pmirl.thesis import FIGURE_4_4 as THESIS_PARAMETERS
 from pmirl.thesis import MODULE_NAMES
@@ -186,6 +186,59 @@ def state_features(
     return decisions.features.subset(row)
 
 
+@dataclass(frozen=True)
+class WalkState:
+    """One walk's latest sample (:meth:`WalkFeatures.state`): sample index ``t``, position
+    ``[2]``, heading, step length, the feature columns' object positions ``[K, 2]``, presence
+    ``[K]`` and module ``[K]``, and the navigation settings."""
+
+    t: int
+    position: np.ndarray
+    heading_deg: float
+    step_length: float
+    objects: np.ndarray
+    present: np.ndarray
+    module_of: np.ndarray
+    config: NavigationConfig
+
+
+def decisions_of(states: Sequence[WalkState]) -> NavigationDecisions:
+    """The states of several walks (one config, the same columns) as one
+    :class:`NavigationDecisions`, one decision per walk, in order (what the agents see).
+
+    The features are the fit's: the distance from each action's outcome to each present object
+    (0 where absent); ``current_distance`` is the distance from the current position, as the
+    fit computes it (the Reflex agent's input); the action (unknown yet) is recorded as 0.
+    Every number is computed element by element, so a walk's row is the same whichever walks
+    share the batch.
+    """
+    config = states[0].config
+    p = np.stack([s.position for s in states])
+    heading = np.array([s.heading_deg for s in states])
+    step = np.array([s.step_length for s in states])
+    objects = np.stack([s.objects for s in states])
+    present = np.stack([s.present for s in states])
+    outcomes = config.actions.outcomes(p, heading, step)
+    gap = outcomes[:, :, None, :] - objects[:, None, :, :]
+    distance = np.where(present[:, None, :], np.hypot(gap[..., 0], gap[..., 1]), 0.0)
+    here = objects - p[:, None, :]
+    current = np.where(present, np.hypot(here[..., 0], here[..., 1]), 0.0)
+    features = Features(distance, present, states[0].module_of, config.module_names)
+    n = len(states)
+    return NavigationDecisions(
+        demos=Demonstrations(features, np.zeros(n, dtype=np.int64)),
+        position=p,
+        heading_deg=heading,
+        observed_turn_deg=np.zeros(n),
+        step_length=step,
+        observed_step_m=step.copy(),
+        current_distance=current,
+        path_point=objects[:, -1].copy(),
+        sample=np.array([s.t for s in states], dtype=np.int64),
+        angles_deg=config.actions.angles_deg,
+    )
+
+
 class WalkFeatures:
     """The fit's features of a walk's latest sample, computed incrementally as the walk goes.
 
@@ -215,7 +268,9 @@ class WalkFeatures:
         self.progress = 0.0
         self._tracking = config.path_object in ("next_waypoint", "lookahead")
         self._grid = None
-        if self._tracking and path_arc_length(scene.path)[-1] > 0:
+        self._arc = path_arc_length(scene.path)
+        self._module_of: np.ndarray | None = None  # the columns' modules (the same every step)
+        if self._tracking and self._arc[-1] > 0:
             resolution = inspect.signature(track_path_progress).parameters["resolution_m"].default
             points, arc = _resample(scene.path, resolution)
             spacing = arc[1] - arc[0]
@@ -260,30 +315,20 @@ class WalkFeatures:
         current position to each object, as the fit computes it (the Reflex agent's input);
         the action (unknown yet) is recorded as 0. Arguments as :meth:`features`.
         """
+        return decisions_of([self.state(heading_deg, target_removed_at, obstacle_removed_at)])
+
+    def state(
+        self, heading_deg: float, target_removed_at=None, obstacle_removed_at=None
+    ) -> WalkState:
+        """The latest sample's geometry (what :meth:`decisions` is made of; arguments as
+        :meth:`features`): many walks' states become one batch with :func:`decisions_of`."""
         if not self._positions:
             raise ValueError("append a position before asking for features")
         t = len(self._positions) - 1
         p = self._positions[-1]
         heading = self._heading(float(heading_deg))
         objects, present, module_of = self._objects(t, p, target_removed_at, obstacle_removed_at)
-        outcomes = self.config.actions.outcomes(p[None], np.array([heading]), self.step_length)
-        gap = outcomes[:, :, None, :] - objects[None, None, :, :]
-        distance = np.where(present[None, None, :], np.hypot(gap[..., 0], gap[..., 1]), 0.0)
-        current = np.where(present, np.hypot(*(objects - p).T), 0.0)
-        features = Features(distance, present[None, :], module_of, self.config.module_names)
-        zero = np.zeros(1)
-        return NavigationDecisions(
-            demos=Demonstrations(features, np.zeros(1, dtype=np.int64)),
-            position=p[None].copy(),
-            heading_deg=np.array([heading]),
-            observed_turn_deg=zero,
-            step_length=np.full(1, self.step_length),
-            observed_step_m=np.full(1, self.step_length),
-            current_distance=current[None, :],
-            path_point=objects[-1:].copy(),
-            sample=np.array([t], dtype=np.int64),
-            angles_deg=self.config.actions.angles_deg,
-        )
+        return WalkState(t, p, heading, self.step_length, objects, present, module_of, self.config)
 
     def _heading(self, fallback: float) -> float:
         """The direction of the last step, or ``fallback`` without a long enough step."""
@@ -312,12 +357,15 @@ class WalkFeatures:
                 config.path_object,
                 config.lookahead_m,
                 np.array([self.progress]),
+                self._arc,
             )
         columns.append((point, np.ones(1, bool)))
         objects = np.concatenate([c[0] for c in columns], axis=0)
         present = np.concatenate([c[1] for c in columns])
-        module_of = np.concatenate([np.full(c[1].size, m) for m, c in enumerate(columns)])
-        return objects, present, module_of.astype(np.int64)
+        if self._module_of is None or self._module_of.size != present.size:
+            module_of = np.concatenate([np.full(c[1].size, m) for m, c in enumerate(columns)])
+            self._module_of = module_of.astype(np.int64)
+        return objects, present, self._module_of
 
 
 def _nearest(objects: np.ndarray, removed: np.ndarray, t: int, p: np.ndarray, k: int | None):
@@ -340,14 +388,6 @@ def _nearest(objects: np.ndarray, removed: np.ndarray, t: int, p: np.ndarray, k:
 
 
 # ----- walking --------------------------------------------------------------------------------
-
-
-def _choose(agent: Agent, state: NavigationDecisions, sampling: str, rng) -> int:
-    if sampling == "greedy":
-        return int(np.asarray(agent.q_values(state))[0].argmax())
-    p = np.asarray(agent.policy(state), dtype=np.float64)[0]
-    p = p / p.sum()
-    return int(rng.choice(p.size, p=p))
 
 
 def recorded_heading(position: np.ndarray, start_heading_deg: float) -> np.ndarray:
@@ -435,33 +475,12 @@ def walk(
         collected or hit (``removed_at``, -1 never), the path and its end point.
         ``meta`` holds ``format="simulated"``, whether the end was reached, and the counts.
     """
-    config = config or NavigationConfig()
-    _check_config(config)
-    if sampling not in SAMPLING:
-        raise ValueError(f"sampling must be one of {SAMPLING}, got {sampling!r}")
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    env = NavigationEnv(
-        scene,
-        action_set=config.actions,
-        step_length=step_length,
-        max_steps=max_steps,
-        **(env_options or {}),
+    from pmirl.navigation.lockstep import WalkJob, walk_many
+
+    job = WalkJob(
+        scene, agent, seed, max_steps, sampling, step_length, subject, trial, task, env_options
     )
-    env.reset(seed=int(rng.integers(2**31)))
-    tracker = WalkFeatures(scene, config, step_length)
-    tracker.append(env.position)
-    terminated = truncated = False
-    actions, total, clamped = [], 0.0, 0
-    while not (terminated or truncated):
-        state = tracker.decisions(env.heading_deg, env.target_removed_at, env.obstacle_removed_at)
-        action = _choose(agent, state, sampling, rng)
-        _, reward, terminated, truncated, info = env.step(action)
-        tracker.append(env.position)
-        actions.append(action)
-        total += reward
-        clamped += int(info["clamped"])
-    counts = {"reached_end": bool(terminated), "return": float(total), "clamped": clamped}
-    return _walk_trial(env, scene, (subject, trial, task), actions, counts, step_length)
+    return walk_many([job], config)[0]
 
 
 @dataclass
@@ -638,7 +657,7 @@ def median_step(trial: Trial, min_step_m: float = 0.01) -> float:
     return float(np.median(steps)) if steps.size else 0.19
 
 
-def agent_walks(
+def agent_walk_jobs(
     human: Trial,
     agent,
     navigation: NavigationConfig,
@@ -646,8 +665,9 @@ def agent_walks(
     seeds: Sequence[int],
     max_steps_factor: float = 2.0,
     label: str = "agent",
-) -> list[Trial]:
-    """Walks of ``agent`` through a human trial's scene, one per seed.
+) -> list:
+    """Walks of ``agent`` through a human trial's scene, one per seed, as
+    :class:`pmirl.navigation.lockstep.WalkJob` (:func:`agent_walks` walks them).
 
     Each walk starts at the trial's first sample (position and heading,
     :func:`pmirl.navigation.scenes.scene_from_trial`: the objects present there), steps the trial's
@@ -663,14 +683,15 @@ def agent_walks(
         max_steps_factor: the step limit relative to the human's steps.
         label: the walks' ``subject`` label prefix.
     """
+    from pmirl.navigation.lockstep import WalkJob
+
     scene = scene_from_trial(human)
     step = median_step(human, navigation.min_step_m)
     max_steps = max(10, int(math.ceil(max_steps_factor * (human.n_samples - 1))))
     return [
-        walk(
+        WalkJob(
             scene,
             agent,
-            navigation,
             seed=int(s),
             max_steps=max_steps,
             sampling=sampling,
@@ -681,6 +702,23 @@ def agent_walks(
         )
         for s in seeds
     ]
+
+
+def agent_walks(
+    human: Trial,
+    agent,
+    navigation: NavigationConfig,
+    sampling: str,
+    seeds: Sequence[int],
+    max_steps_factor: float = 2.0,
+    label: str = "agent",
+) -> list[Trial]:
+    """Walks of ``agent`` through a human trial's scene, one per seed (arguments and walks:
+    :func:`agent_walk_jobs`), in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
+    from pmirl.navigation.lockstep import walk_many
+
+    jobs = agent_walk_jobs(human, agent, navigation, sampling, seeds, max_steps_factor, label)
+    return walk_many(jobs, navigation)
 
 
 def count_hits(removed_at: np.ndarray, n_samples: int, include_after_last: bool = True) -> int:
@@ -885,20 +923,23 @@ def _draw_subjects(n: int, sequence, tasks: list[int], options: dict) -> list[Sy
     ]
 
 
-def _subject_walks(
-    subject, tasks, n_trials, config, scene_rng, walk_rng, walk_options, scene_options
-) -> list[Trial]:
-    """One subject's trials, numbered 1, 2, ... in task order, each in a new scene."""
+def _subject_jobs(
+    subject, tasks, n_trials, scene_rng, walk_rng, walk_options, scene_options
+) -> list:
+    """One subject's walks (:class:`pmirl.navigation.lockstep.WalkJob`), numbered 1, 2, ...
+    in task order, each in a new scene; they share the subject's ``walk_rng`` (consumed one
+    walk after another)."""
+    from pmirl.navigation.lockstep import WalkJob
+
     out = []
     for task in tasks:
         agent = subject.agent(task)
         for _ in range(n_trials):
             scene = generate_scene(scene_rng, **(scene_options or {}))
             out.append(
-                walk(
+                WalkJob(
                     scene,
                     agent,
-                    config,
                     walk_rng,
                     **walk_options,
                     subject=subject.subject,
@@ -976,12 +1017,15 @@ def simulate_study(
         raise ValueError(f"subject identifiers repeat: {names}")
     scene_rngs = [np.random.default_rng(s) for s in scene_seq.spawn(len(subjects))]
     walk_rngs = [np.random.default_rng(s) for s in walk_seq.spawn(len(subjects))]
-    trials: list[Trial] = []
     walk_options = {"max_steps": max_steps, "sampling": sampling, "step_length": step_length}
+    jobs = []
     for subject, scene_rng, walk_rng in zip(subjects, scene_rngs, walk_rngs, strict=True):
-        trials += _subject_walks(
-            subject, task_list, n_trials, config, scene_rng, walk_rng, walk_options, scene_options
+        jobs += _subject_jobs(
+            subject, task_list, n_trials, scene_rng, walk_rng, walk_options, scene_options
         )
+    from pmirl.navigation.lockstep import walk_many
+
+    trials: list[Trial] = walk_many(jobs, config)  # the subjects in lockstep
     outcomes = [
         {
             "subject": t.subject,
