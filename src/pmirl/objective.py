@@ -92,11 +92,18 @@ def _normalized_rewards_jvp(primals, tangents):
 def _chunk_log_likelihood(spec: _Spec, eta_rewards, discounts, radii, distance, weights):
     """Weighted eq. 2.5 on one chunk: ``distance [K, A, B]`` (chosen action first), ``[B]``.
 
-    Each module's decays ``gamma ** max(0, d - radius)`` are computed in the features' dtype
-    and summed over its instances in float64; Q, the log-sum-exp and the sum are float64.
+    Everything of one decision (the decays ``gamma ** max(0, d - radius)``, Q and the
+    log-sum-exp over its actions) is computed in the features' dtype; the sum over decisions
+    is float64. So float32 features compute in float32 per decision (twice the SIMD width and
+    no conversions per term: converting every term to float64 made float32 slower than
+    float64, docs/speed.md) and accumulate in float64. In float32 each module's decay sums
+    are taken relative to the chosen action's (eq. 2.5 only depends on Q differences), so the
+    rounding is relative to the Q differences, not to Q (with eta up to 1000, Q's own
+    rounding moved a weakly determined discount by 4e-4).
     """
     dtype = distance.dtype
-    z = jnp.zeros(distance.shape[1:], jnp.float64)
+    relative = dtype != jnp.float64
+    z = jnp.zeros(distance.shape[1:], dtype)
     for m, seg in enumerate(spec.segments):
         if seg.stop == seg.start:
             continue
@@ -107,9 +114,12 @@ def _chunk_log_likelihood(spec: _Spec, eta_rewards, discounts, radii, distance, 
         decay = jnp.exp(d * jnp.log(jnp.where(g > 0, g, 1.0)).astype(dtype))
         if seg.zero_discount:  # 0 ** 0 = 1 at the object, 0 elsewhere (model.module_q)
             decay = jnp.where(g > 0, decay, (d <= 0).astype(dtype))
-        z = z + eta_rewards[m] * jnp.sum(decay, axis=0, dtype=jnp.float64)
-    ll = z[0] - logsumexp_jax(z, axis=0)
-    return jnp.dot(ll, weights)
+        total = jnp.sum(decay, axis=0)
+        if relative:
+            total = total - total[:1]
+        z = z + eta_rewards[m].astype(dtype) * total
+    ll = z[0] - logsumexp_jax(z, axis=0)  # z[0] == 0 in float32
+    return jnp.dot(ll.astype(jnp.float64), weights)
 
 
 def pure_objective(spec: _Spec, theta, distance, weights, l1, scan: bool = False):
@@ -222,9 +232,9 @@ class Objective:
             out, e.g. the held-out trials of a cross-validation fold).
         pad_to: padded number of decisions (default :func:`padded_size`; ``len(demos)`` for none).
         likelihood: ``"honest"`` (default) or ``"thesis"`` (:data:`LIKELIHOODS`).
-        dtype: ``"float64"`` (default) or ``"float32"``: the distances are stored and the decays
-            computed in this type (float32 halves memory and is faster); Q, the log-sum-exp and
-            all sums are float64 either way.
+        dtype: ``"float64"`` (default) or ``"float32"``: the distances are stored and each
+            decision's decays, Q and log-sum-exp computed in this type (float32 halves memory
+            and is faster); the sum over decisions is float64 either way.
 
     Attributes:
         n_decisions: decisions with a positive weight.
