@@ -175,3 +175,38 @@ def test_quick_demo_on_two_worker_processes_is_the_same(quick_demo, tmp_path):
     assert untimed(there["fits"]) == untimed(here["fits"])
     for name in ("figure-4.4/figure-4.4.csv", "figure-4.5/figure-4.5.csv"):
         assert (tmp_path / name).read_text() == (out / name).read_text()
+
+
+def _untimed_json(out) -> dict:
+    """demo.json without times, with the output folder's paths made relative."""
+    text = (out / "demo.json").read_text().replace(str(out), "OUT")
+    result = untimed(json.loads(text))
+    del result["timings_s"]
+    return result
+
+
+@pytest.mark.slow
+def test_demo_lanes_give_the_same_results_in_one_or_two_threads(tmp_path, monkeypatch):
+    """The two lanes of the demo (fits and their figures; Figures 4.6/4.7 and the hierarchical
+    fit) run in threads: every number and figure table is the same one after the other."""
+    config = Config(quick=True, seed=2, other_figures=True)
+    results = {}
+    for threads in ("2", "1"):
+        monkeypatch.setenv("PMIRL_THREADS", threads)
+        run(config, tmp_path / threads, progress=False)
+        results[threads] = _untimed_json(tmp_path / threads)
+    two, one = results["2"], results["1"]
+    assert (
+        two["figures"].keys()
+        == one["figures"].keys()
+        == {
+            "figure-4.4",
+            "figure-4.5",
+            "figure-4.6",
+            "figure-4.7",
+        }
+    )
+    assert all(f["status"] == "ok" for f in one["figures"].values()), one["figures"]
+    assert two == one
+    for name in ("figure-4.5/figure-4.5.csv", "figure-4.6/figure-4.6.csv"):
+        assert (tmp_path / "2" / name).read_text() == (tmp_path / "1" / name).read_text()

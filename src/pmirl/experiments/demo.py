@@ -48,6 +48,7 @@ from pmirl.data.io import read_trials
 from pmirl.experiments import registry
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.fitting import METHODS
+from pmirl.fitting.pool import thread_map
 from pmirl.fitting.result import model_to_dict
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.evaluate import EvalSettings, evaluation_table, n_fits
@@ -464,13 +465,12 @@ def _figure_fields(settings: dict, data_dir: Path, seeds, tasks: list[int]) -> d
     }
 
 
-def _figures(settings, fields, trials, fits, out, advance) -> tuple[dict, dict]:
-    """Every figure of the demo through the registry; their results and wall times."""
+def _figures(names, fields, trials, fits, out, advance) -> tuple[dict, dict]:
+    """The figures ``names`` through the registry; their results and wall times."""
     figures, timings = {}, {}
-    names = FIGURES + (OTHER_FIGURES if settings["other_figures"] else ())
     for name in names:
         tick = time.perf_counter()
-        if name == "figure-4.7" and 4 not in fits:
+        if name == "figure-4.7" and 4 not in {t.task for t in trials}:
             figures[name] = {
                 "status": "skipped",
                 "error": "Figure 4.7 needs task 4 (not in the data)",
@@ -485,6 +485,68 @@ def _figures(settings, fields, trials, fits, out, advance) -> tuple[dict, dict]:
                 advance()
         timings[name] = time.perf_counter() - tick
     return figures, timings
+
+
+@dataclass(frozen=True)
+class _Lanes:
+    """The demo's two independent lanes of work after the data, run at the same time in
+    threads (:func:`pmirl.fitting.pool.thread_map`; ``PMIRL_THREADS=1``: one after the other):
+
+    1. the pooled fits and their evaluation, then the figures drawn from those fits
+       (:data:`FIGURES`);
+    2. the steps that fit on their own: :data:`OTHER_FIGURES` and the hierarchical fit.
+
+    Each step has its own seeds and no step reads another's results across the lanes, so the
+    results do not depend on the threads (tested). XLA runs without Python's lock: one lane's
+    compilations and fits overlap the other's Python (the walks, the plots). Lane 2 runs in
+    threads only with L-BFGS (CMA-ES with restarts reseeds NumPy's global generator).
+    """
+
+    settings: dict
+    seeds: list
+    model: object
+    trials: list
+    truth: dict | None
+    folds: dict[int, int]
+    fields: dict[str, dict]
+    out: Path
+    advance: object
+
+    def fitted(self) -> tuple:
+        """Lane 1: ``((evaluation, fits, per_task), figures, timings)``."""
+        tick = time.perf_counter()
+        done = _fit_and_evaluate(
+            self.trials, self.folds, self.settings, self.seeds[0], self.model, self.advance
+        )
+        timings = {"fit_and_evaluate": time.perf_counter() - tick}
+        figures, figure_times = _figures(
+            FIGURES, self.fields, self.trials, done[1], self.out, self.advance
+        )
+        return done, figures, {**timings, **figure_times}
+
+    def others(self) -> tuple:
+        """Lane 2: ``(figures, hierarchical, timings)``."""
+        names = OTHER_FIGURES if self.settings["other_figures"] else ()
+        figures, timings = _figures(names, self.fields, self.trials, {}, self.out, self.advance)
+        self.advance(0, description="hierarchical Bayesian fit")
+        tick = time.perf_counter()
+        hierarchical = demo_posterior(
+            self.trials,
+            self.truth,
+            list(self.folds),
+            self.out,
+            self.settings["quick"],
+            self.settings["seed"],
+        )
+        timings["hierarchical"] = time.perf_counter() - tick
+        return figures, hierarchical, timings
+
+    def run(self) -> tuple:
+        """Both lanes: ``(fitted, figures, hierarchical, timings)`` in the serial order."""
+        threads = None if self.settings["method"] == "lbfgs" else 1
+        first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
+        figures = {**first[1], **second[0]}
+        return first[0], figures, second[1], {**first[2], **second[2]}
 
 
 def _n_steps(settings, trials, folds, fields, model) -> int:
@@ -547,19 +609,9 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
         folds = _folds(trials, settings["n_folds"])
         fields = _figure_fields(settings, data_dir, seeds, list(folds))
         advance.set_total(_n_steps(settings, trials, folds, fields, model))
-        tick = time.perf_counter()
-        evaluation, fits, per_task = _fit_and_evaluate(
-            trials, folds, settings, seeds[0], model, advance
-        )
-        timings["fit_and_evaluate"] = time.perf_counter() - tick
-        figures, figure_times = _figures(settings, fields, trials, fits, out, advance)
-        timings.update(figure_times)
-        advance(0, description="hierarchical Bayesian fit")
-        tick = time.perf_counter()
-        hierarchical = demo_posterior(
-            trials, truth, list(folds), out, settings["quick"], settings["seed"]
-        )
-        timings["hierarchical"] = time.perf_counter() - tick
+        lanes = _Lanes(settings, seeds, model, trials, truth, folds, fields, out, advance)
+        (evaluation, fits, per_task), figures, hierarchical, lane_times = lanes.run()
+        timings.update(lane_times)
         advance(0, description="writing the report")
         reference, label = _reference(truth, list(folds))
         rows = recovery_rows(fits, reference)
