@@ -91,3 +91,28 @@ def test_second_differences_detect_convexity():
     assert (second_differences(grid, concave) < 0).all()
     convex = -concave
     assert (second_differences(grid, convex) > 0).all()
+
+
+def test_task_surfaces_in_threads_equal_one_after_another(monkeypatch):
+    """The tasks' surfaces run in threads: the same numbers in one thread or two."""
+    from pmirl.navigation.surface import SurfaceSettings, task_surfaces
+
+    subjects = [SyntheticSubject.thesis("1", tasks=[2, 4], eta=60.0)]
+    trials, _ = simulate_study(tasks=(2, 4), n_trials=2, seed=4, subjects=subjects)
+    by_task = {t: [tr for tr in trials if tr.task == t] for t in (2, 4)}
+    settings = SurfaceSettings(grid_step=0.1, n_starts=2, n_concavity_points=3)
+    results, done = {}, []
+
+    def advance(*args, **kwargs):
+        done.append(1)
+
+    for threads in ("2", "1"):
+        monkeypatch.setenv("PMIRL_THREADS", threads)
+        results[threads] = task_surfaces(by_task, NavigationConfig(), settings, 5, advance)
+        assert list(results[threads]) == [2, 4]
+    assert len(done) == 4
+    for task in (2, 4):
+        two, one = results["2"][task], results["1"][task]
+        for key in ("ll_profile", "eta_profile", "ll_fixed_eta"):
+            assert np.array_equal(two[key], one[key]), key
+        assert two["fit"] == one["fit"] and two["concavity"] == one["concavity"]
