@@ -6,7 +6,10 @@ validated; the kernel's peak-RSS counter (``VmHWM``) is reset (``echo 5 > /proc/
 so that the features' own construction is not counted; then the objective is built and fitted
 (L-BFGS, one start). Reported: ``(VmHWM - baseline) / feature bytes``, i.e. the features
 themselves count 1; everything the fit adds (the objective's layout on the device, gradients,
-the optimizer) is the rest. Each dtype runs in a fresh process.
+the optimizer) is the rest. Each dtype runs in a fresh process. Also shown: what making the
+features left in the process beyond their own bytes (the random draws' temporaries, kept by
+the allocator: part of the peak before any pmirl code runs), the layout's share, and the fit's
+own peak, ``(VmHWM - RSS after the features) / feature bytes + 1``.
 
 Run: ``python benchmarks/bench_memory.py [--decisions 1000000] [--iterations 20]``
 """
@@ -46,11 +49,14 @@ features = Features(rng.uniform(0, 5, (n, 7, 3)), rng.random((n, 3)) > 0.1, np.a
                     model.module_names)
 demos = Demonstrations(features, rng.integers(0, 7, n))
 size = features.distance.nbytes + features.present.nbytes
+built = kib("VmRSS")  # the features, and what making them left in the allocator
 open("/proc/self/clear_refs", "w").write("5")
 objective = Objective(model, demos, dtype=dtype)
+layout = kib("VmHWM")
 result = fit_lbfgs(objective, n_starts=1, max_iterations=iterations)
 peak = kib("VmHWM")
-print(f"{dtype},{size},{peak - baseline},{result.n_evaluations}")
+fields = (dtype, size, peak - baseline, result.n_evaluations, built - baseline, layout - built)
+print(",".join(map(str, fields)))
 """
 
 
@@ -62,7 +68,10 @@ def main() -> None:
     if not Path("/proc/self/clear_refs").exists():
         sys.exit("needs Linux's /proc/self/clear_refs to reset the peak resident set")
     print(f"{args.decisions} decisions x 7 actions x 3 modules, L-BFGS, {args.iterations} its")
-    print(f"{'dtype':>8} | {'features MB':>11} | {'peak MB':>8} | peak / features")
+    print(
+        f"{'dtype':>8} | {'features MB':>11} | {'peak MB':>8} | peak / features | "
+        f"{'left by making them':>19} | {'layout':>6} | fit's own peak / features"
+    )
     for dtype in ("float64", "float32"):
         out = (
             subprocess.run(
@@ -74,9 +83,12 @@ def main() -> None:
             .stdout.strip()
             .splitlines()[-1]
         )
-        _, size, peak, _ = out.split(",")
-        size, peak = int(size), int(peak)
-        print(f"{dtype:>8} | {size / 1e6:>11.0f} | {peak / 1e6:>8.0f} | {peak / size:.2f}x")
+        _, size, peak, _, built, layout = (int(v) if v.isdigit() else v for v in out.split(","))
+        own = (peak - built + size) / size  # the features at their size, without the slack
+        print(
+            f"{dtype:>8} | {size / 1e6:>11.0f} | {peak / 1e6:>8.0f} | {peak / size:>14.2f}x | "
+            f"{(built - size) / size:>18.2f}x | {layout / size:>5.2f}x | {own:.2f}x"
+        )
 
 
 if __name__ == "__main__":

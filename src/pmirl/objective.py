@@ -122,7 +122,9 @@ def _chunk_log_likelihood(spec: _Spec, eta_rewards, discounts, radii, distance, 
     return jnp.dot(ll.astype(jnp.float64), weights)
 
 
-def pure_objective(spec: _Spec, theta, distance, weights, l1, scan: bool = False):
+def pure_objective(
+    spec: _Spec, theta, distance, weights, l1, scan: bool = False, parallel: bool = False
+):
     """Log likelihood and penalised objective (eq. 2.5, 2.7) over all chunks ``[C, K, A, B]``.
 
     The pure, traceable function behind :class:`Objective` (``spec`` and ``data`` are its
@@ -132,6 +134,9 @@ def pure_objective(spec: _Spec, theta, distance, weights, l1, scan: bool = False
     The chunks run one after another (``lax.scan``), so temporaries are the size of one chunk;
     ``scan=True`` (for gradients) recomputes each chunk's forward pass in the backward pass
     (``jax.checkpoint``), so the memory of a gradient is that of one chunk too.
+    ``parallel=True`` (for single values) computes all chunks at once (``vmap``): XLA then
+    reads the distances in one fused pass (1.7x faster than the scan on 1e5 to 1e6 decisions,
+    whose loop copied each chunk first), with temporaries of about one ``[A, N]`` float64.
     """
     eta_rewards, discounts, radii, rewards = _parameters(spec, theta)
     if spec.model.rule.name != "sum":  # pmirl.arbitration: distance is the general layout
@@ -143,6 +148,8 @@ def pure_objective(spec: _Spec, theta, distance, weights, l1, scan: bool = False
     chunk = partial(_chunk_log_likelihood, spec, eta_rewards, discounts, radii)
     if distance.shape[0] == 1:
         ll = chunk(distance[0], weights[0])
+    elif parallel and not scan:
+        ll = jnp.sum(jax.vmap(chunk)(distance, weights))
     else:
         step = jax.checkpoint(chunk) if scan else chunk
         ll, _ = jax.lax.scan(
@@ -158,7 +165,7 @@ def pure_objective(spec: _Spec, theta, distance, weights, l1, scan: bool = False
 # a few thousand decisions (docs/speed.md).
 @partial(jax.jit, static_argnums=0)
 def _single(spec, theta, *args):
-    return jnp.stack(pure_objective(spec, theta, *args))
+    return jnp.stack(pure_objective(spec, theta, *args, parallel=True))
 
 
 @partial(jax.jit, static_argnums=0)
