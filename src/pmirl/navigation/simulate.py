@@ -704,21 +704,13 @@ def agent_walk_jobs(
     ]
 
 
-def agent_walks(
-    human: Trial,
-    agent,
-    navigation: NavigationConfig,
-    sampling: str,
-    seeds: Sequence[int],
-    max_steps_factor: float = 2.0,
-    label: str = "agent",
-) -> list[Trial]:
-    """Walks of ``agent`` through a human trial's scene, one per seed (arguments and walks:
-    :func:`agent_walk_jobs`), in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
+def agent_walks(human: Trial, agent, navigation: NavigationConfig, *args, **kwargs) -> list[Trial]:
+    """Walks of ``agent`` through a human trial's scene, one per seed: the walks of
+    :func:`agent_walk_jobs` (the same arguments: ``sampling``, ``seeds``,
+    ``max_steps_factor``, ``label``), in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
     from pmirl.navigation.lockstep import walk_many
 
-    jobs = agent_walk_jobs(human, agent, navigation, sampling, seeds, max_steps_factor, label)
-    return walk_many(jobs, navigation)
+    return walk_many(agent_walk_jobs(human, agent, navigation, *args, **kwargs), navigation)
 
 
 def count_hits(removed_at: np.ndarray, n_samples: int, include_after_last: bool = True) -> int:
