@@ -44,8 +44,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -113,6 +114,10 @@ def _points(text: str, where: str, what: str) -> list[Point]:
     return [_point(item, where, what) for item in items]
 
 
+def _path_points(text: str, where: str, what: str) -> tuple[Point, ...]:
+    return tuple(_points(text, where, what))
+
+
 def parse_file_name(path: Path) -> tuple[str, int, int]:
     """Subject, trial and task from a ``NN_TRIAL_TASK.data`` file name.
 
@@ -142,6 +147,15 @@ def _parse_rows(path: Path) -> _Rows:
         raise ValueError(f"{path}: empty file")
     t, position, heading = [], [], []
     targets, obstacles, waypoints, end = [], [], [], []
+    # The object lists repeat from line to line: a text parsed once is the same list object in
+    # every later row (no row mutates them), which _objects and _scene_bounds use to skip rows.
+    parsed: dict[tuple[str, str], Any] = {}
+
+    def listed(text: str, where: str, what: str, parse: Callable[..., Any]) -> Any:
+        if (what, text) not in parsed:
+            parsed[what, text] = parse(text, where, what)
+        return parsed[what, text]
+
     for number, line in enumerate(lines, start=1):
         where = f"{path}:{number}"
         fields = line.strip().split("#")
@@ -161,10 +175,10 @@ def _parse_rows(path: Path) -> _Rows:
             raise ValueError(f"{where}: expected 'x,z,angle' for the agent, got {fields[1]!r}")
         position.append((_number(agent[0], where, "agent x"), _number(agent[1], where, "agent z")))
         heading.append(_number(agent[2], where, "agent angle", allow_nan=number <= 2))
-        targets.append(_points(fields[2], where, "targets"))
-        obstacles.append(_points(fields[3], where, "obstacles"))
-        waypoints.append(tuple(_points(fields[4], where, "path")))
-        end.append(_point(fields[5], where, "end point"))
+        targets.append(listed(fields[2], where, "targets", _points))
+        obstacles.append(listed(fields[3], where, "obstacles", _points))
+        waypoints.append(listed(fields[4], where, "path", _path_points))
+        end.append(listed(fields[5], where, "end point", _point))
     heading = np.asarray(heading, dtype=np.float64)
     n_nan = int(np.isnan(heading).sum())
     if n_nan:
@@ -187,9 +201,11 @@ def _parse_rows(path: Path) -> _Rows:
 
 def _scene_bounds(rows: _Rows) -> list[tuple[int, int]]:
     """Row ranges ``[start, stop)`` over which the path and the end point stay the same."""
-    keys = [
-        (tuple(_key(p) for p in w), _key(e)) for w, e in zip(rows.waypoints, rows.end, strict=True)
-    ]
+    keys, previous = [], None
+    for w, e in zip(rows.waypoints, rows.end, strict=True):
+        same = previous is not None and w is previous[0] and e is previous[1]
+        keys.append(keys[-1] if same else (tuple(_key(p) for p in w), _key(e)))
+        previous = (w, e)
     starts = [0] + [i for i in range(1, len(keys)) if keys[i] != keys[i - 1]]
     return list(zip(starts, starts[1:] + [len(keys)], strict=True))
 
@@ -209,6 +225,8 @@ def _objects(
         first[_key(point)] = point
     removed: dict[Key, int] = {}
     for row in range(start + 1, stop):
+        if listed[row] is listed[row - 1]:
+            continue  # the same text as the row before: nothing appears or disappears
         current = [_key(p) for p in listed[row]]
         if len(set(current)) != len(current):
             raise ValueError(f"{path}:{row + 1}: a {kind} is listed twice")
