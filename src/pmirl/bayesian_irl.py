@@ -222,7 +222,6 @@ class _WarmSolver:
         raise RuntimeError("policy iteration did not converge in 10000 iterations")
 
 
-@single_threaded_blas
 def _check_walk(n_steps, burn_in, thinning, alpha, prior_scale) -> None:
     if n_steps < 1 or burn_in < 0 or thinning < 1:
         raise ValueError(
@@ -326,6 +325,7 @@ class PolicyWalkSettings:
     prior_scale: float | None = 1.0
 
 
+@single_threaded_blas
 def policy_walk(
     mdp: TabularMDP,
     states: np.ndarray,

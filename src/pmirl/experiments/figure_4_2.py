@@ -66,6 +66,7 @@ from pathlib import Path
 import numpy as np
 
 from pmirl import report as _common
+from pmirl._threads import single_threaded_blas
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.gridworld.layout import (
     true_q,
@@ -312,13 +313,15 @@ def learning_units(config: Config) -> dict[tuple, LearningUnit]:
     }
 
 
+@single_threaded_blas
 def fit_unit(unit: LearningUnit, seed: int = 0, advance=None) -> dict:
     """The record of one :class:`LearningUnit`: its layout and samples drawn again from the
     repetition's seed (the same for every method), the learner fitted, its policy agreement.
 
     Every seed derives from ``unit.rep_seed`` (:func:`pmirl.gridworld.learners.derived_seed`);
     the work unit's ``seed`` is not used, so the records are the same wherever the unit runs.
-    ``advance`` (in this process) names the fit on the progress bar and advances it.
+    ``advance`` (in this process) names the fit on the progress bar and advances it. BLAS runs
+    on one thread (:mod:`pmirl._threads`; PolicyWalk's tiny products only lose by more).
     """
     config, rep, n, method = unit.config, unit.repetition, unit.n_samples, unit.method
     if advance is not None:

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pmirl._checks import check_choice
+from pmirl._threads import single_threaded_blas
 from pmirl.data.trial import Trial
 from pmirl.fitting import FitResult
 from pmirl.model import ModularModel
@@ -462,9 +463,11 @@ def one_dataset(
     return record, recovery
 
 
+@single_threaded_blas
 def dataset_unit(unit: tuple, seed: int = 0) -> tuple[dict, list[dict]]:
     """:func:`one_dataset` of ``unit = (rule, index, settings, seed)``: a work unit
-    (:func:`pmirl.parallel.map_units`) with its own seed (the unit's ``seed`` is not used)."""
+    (:func:`pmirl.parallel.map_units`) with its own seed (the unit's ``seed`` is not used);
+    one BLAS thread (:func:`pmirl.navigation.rules.run_rules_job` says why)."""
     rule, index, settings, own_seed = unit
     return one_dataset(rule, index, settings, own_seed)
 

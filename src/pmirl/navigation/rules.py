@@ -21,6 +21,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from pmirl._threads import single_threaded_blas
 from pmirl.arbitration import RULES, Rule
 from pmirl.fitting import FitResult, hold_modules, unidentified_modules
 from pmirl.model import ModularModel
@@ -198,8 +199,14 @@ class RulesJob:
     weights: np.ndarray | None = None
 
 
+@single_threaded_blas
 def run_rules_job(job: RulesJob, seed: int = 0) -> dict[str, FitResult]:
-    """The fits of one :class:`RulesJob` (its own seed; ``seed``, the unit's, is not used)."""
+    """The fits of one :class:`RulesJob` (its own seed; ``seed``, the unit's, is not used).
+
+    BLAS runs on one thread for the unit (:mod:`pmirl._threads`): units of a threaded cluster
+    run side by side in one process, and multi-threaded OpenBLAS called from two threads made
+    them 5 to 10 times slower (measured).
+    """
     return fit_rules(job.data, job.settings, job.seed, job.weights)
 
 
