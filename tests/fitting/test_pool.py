@@ -132,22 +132,3 @@ def test_objective_calls_from_threads_agree():
     for (v1, g1), (v2, g2) in zip(serial, threaded, strict=True):
         assert v1 == v2
         assert np.array_equal(g1, g2)
-
-
-def test_switch_interval_is_short_while_pools_run_and_restored_after():
-    import sys
-
-    from pmirl.fitting.pool import SWITCH_INTERVAL_S
-
-    before = sys.getswitchinterval()
-    seen = thread_map(
-        lambda _: (
-            thread_map(lambda _: sys.getswitchinterval(), range(3), threads=2)
-            + [sys.getswitchinterval()]
-        ),
-        range(3),
-        threads=2,
-    )
-    assert all(v == pytest.approx(min(SWITCH_INTERVAL_S, before)) for row in seen for v in row)
-    assert sys.getswitchinterval() == before
-    assert thread_map(lambda _: sys.getswitchinterval(), range(2), threads=1) == [before] * 2

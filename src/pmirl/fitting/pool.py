@@ -15,20 +15,11 @@ L-BFGS-B's inner loop 300 times slower (measured).
 
 The number of threads: ``PMIRL_THREADS`` (an integer; 1: one fit after another in the calling
 thread), else the cores this process may use.
-
-While a pool runs, Python's GIL switch interval is :data:`SWITCH_INTERVAL_S` instead of 5 ms:
-a thread whose compiled call returned waits for the GIL until the thread holding it blocks or
-its interval runs out, and pycma's ask/tell (about 0.7 ms of Python per generation) or scipy's
-wrappers otherwise kept the other fits' results waiting (docs/speed.md). The interval is a
-process setting: it is set by the first pool to start and restored by the last to finish.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import sys
-import threading
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -40,28 +31,6 @@ R = TypeVar("R")
 
 THREADS_ENV = "PMIRL_THREADS"
 """Environment variable: threads for independent fits (1: serial)."""
-SWITCH_INTERVAL_S = 0.0002
-"""Python's GIL switch interval while a pool of threads runs (module docstring)."""
-
-_lock = threading.Lock()
-_switching: dict = {"pools": 0, "saved": None}
-
-
-@contextlib.contextmanager
-def _short_switch_interval():
-    """:data:`SWITCH_INTERVAL_S` for the duration (counted over concurrent and nested pools)."""
-    with _lock:
-        if _switching["pools"] == 0:
-            _switching["saved"] = sys.getswitchinterval()
-            sys.setswitchinterval(min(SWITCH_INTERVAL_S, _switching["saved"]))
-        _switching["pools"] += 1
-    try:
-        yield
-    finally:
-        with _lock:
-            _switching["pools"] -= 1
-            if _switching["pools"] == 0:
-                sys.setswitchinterval(_switching["saved"])
 
 
 def default_threads(environ=os.environ) -> int:
@@ -111,7 +80,7 @@ def thread_map(
             out.append(fn(item))
             done()
         return out
-    with _short_switch_interval(), ThreadPoolExecutor(max_workers=min(threads, len(items))) as pool:
+    with ThreadPoolExecutor(max_workers=min(threads, len(items))) as pool:
         out = []
         for result in pool.map(fn, items):
             out.append(result)
