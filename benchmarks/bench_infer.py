@@ -7,6 +7,14 @@ likelihood fit (L-BFGS) of the same decisions.
 
     python benchmarks/bench_infer.py --data /path/to/vr-walking --task 4
     python benchmarks/bench_infer.py --data DIR --methods vectorized,parallel --draws 1000
+    python benchmarks/bench_infer.py --simulate 20 --task 4 --methods parallel
+    python benchmarks/bench_infer.py --data DIR --ref-src /path/to/reference/checkout/src
+
+``--simulate N`` generates a study of N synthetic subjects (``--trials`` per subject, task
+``--task``, seed ``--seed``; :func:`pmirl.navigation.simulate.simulate_to_folder`, what
+``pmirl simulate`` writes) in a temporary folder and benchmarks it. ``--ref-src DIR`` runs every
+chain method a second time with ``DIR`` first on ``PYTHONPATH`` (e.g. a ``git worktree`` of the
+commit before a change), alternating with this checkout's run, so that both see the same load.
 
 Prints a table (stdout): wall time (compile + warm start + warm-up + draws), CPU time of the
 sampling process (user + system; on a machine shared with other work the wall time grows, the
@@ -23,7 +31,16 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
+
+
+def simulated_study(n_subjects: int, n_trials: int, task: int, seed: int, out: str) -> str:
+    """Write a synthetic study (vr-walking layout) to ``out``; return its data folder."""
+    from pmirl.navigation.simulate import simulate_to_folder
+
+    simulate_to_folder(task, n_subjects, n_trials, seed, out)
+    return os.path.join(out, "vr-walking")
 
 
 def _data(path: str, task: int):
@@ -114,7 +131,12 @@ def reference(args) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
+    parser.add_argument("--data", help="data folder (vr-walking layout or generic table)")
+    parser.add_argument(
+        "--simulate", type=int, default=0, help="generate a study of this many subjects instead"
+    )
+    parser.add_argument("--trials", type=int, default=8, help="trials per subject (--simulate)")
+    parser.add_argument("--ref-src", default=None, help="a reference checkout's src folder")
     parser.add_argument("--task", type=int, default=4)
     parser.add_argument("--chains", type=int, default=4)
     parser.add_argument("--warmup", type=int, default=1000)
@@ -130,6 +152,18 @@ def main() -> None:
     if args.worker:
         worker(args)
         return
+    if args.simulate:
+        with tempfile.TemporaryDirectory(prefix="bench-infer-") as tmp:
+            args.data = simulated_study(args.simulate, args.trials, args.task, args.seed, tmp)
+            run(args)
+    elif args.data:
+        run(args)
+    else:
+        parser.error("give --data DIR or --simulate N")
+
+
+def run(args) -> None:
+    """The reference, every chain method (and code) in a fresh process, the table."""
     load_start = os.getloadavg()
     ref = reference(args)
     print(
@@ -140,7 +174,8 @@ def main() -> None:
         file=sys.stderr,
     )
     rows = []
-    for method in args.methods.split(","):
+    sources = [("this checkout", None)] + ([("reference", args.ref_src)] if args.ref_src else [])
+    for method, (label, src) in [(m, s) for m in args.methods.split(",") for s in sources]:
         cmd = (
             [sys.executable, __file__, "--worker", method]
             + [
@@ -149,16 +184,24 @@ def main() -> None:
             ]
             + [f"--target-accept={args.target_accept}", f"--max-tree-depth={args.max_tree_depth}"]
         )
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-        rows.append(json.loads(out.strip().splitlines()[-1]))
+        env = dict(os.environ)
+        if src:
+            env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        load = os.getloadavg()[0]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
+        row = json.loads(out.strip().splitlines()[-1])
+        rows.append({**row, "code": label, "load": (load, os.getloadavg()[0])})
     print(
-        "| chain method | wall s | CPU s | sampling s | steps/draw | at max depth | step size "
+        "| code | chain method | wall s | CPU s | CPU / wall | load (1 min) start-end "
+        "| sampling s | steps/draw | at max depth | step size "
         "| accept | ESS bulk min | ESS/s | R-hat max | divergences |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- " * 15 + "|")
     for r in rows:
         print(
-            f"| {r['method']} | {r['wall_s']:.0f} | {r['cpu_s']:.0f} | {r['sampling_s']:.0f} | "
+            f"| {r['code']} | {r['method']} | {r['wall_s']:.0f} | {r['cpu_s']:.0f} | "
+            f"{r['cpu_s'] / r['wall_s']:.2f} | {r['load'][0]:.1f}-{r['load'][1]:.1f} | "
+            f"{r['sampling_s']:.0f} | "
             f"{r['steps']:.0f} | "
             f"{100 * r['depth_max_share']:.0f}% | {r['step_size']:.3f} | {r['accept']:.2f} | "
             f"{r['ess_bulk_min']:.0f} | {r['ess_bulk_min'] / r['wall_s']:.2f} | "

@@ -16,9 +16,17 @@ from pathlib import Path
 
 from pmirl.report import fmt
 
-DEMO_CHAINS, DEMO_WARMUP, DEMO_DRAWS = 2, 300, 300
-"""The demo's reduced sampler: 2 chains of 300 warm-up and 300 draws (the diagnostics say
-whether that sufficed; ``pmirl infer`` defaults to 4 x (1000 + 1000))."""
+DEMO_CHAINS, DEMO_WARMUP, DEMO_DRAWS = 2, 100, 100
+"""The demo's quick look: 2 chains of 100 warm-up and 100 draws with a diagonal mass matrix
+(:data:`DEMO_DENSE_MASS`), started from the Laplace warm start. Compilation dominates at this
+size (NumPyro's NUTS program and the objective's gradient: ~11 of ~20 CPU seconds on the shared
+2-core machine, 2026-12-16; 2 x (300 + 300) with a dense mass matrix took ~32), so fewer draws
+would save little; the diagnostics are reported, not hidden (R-hat and ESS usually miss their
+thresholds at this length). ``pmirl infer`` defaults to 4 x (1000 + 1000)."""
+
+DEMO_DENSE_MASS = False
+"""The demo adapts a diagonal mass matrix: the dense one costs ~4 CPU seconds more to compile
+(docs/population.md), more than its gain over 200 iterations."""
 
 
 def bayes_available() -> bool:
@@ -64,7 +72,13 @@ def demo_posterior(
     from pmirl.population.study import synthetic_posterior
 
     task = 4 if 4 in tasks else max(tasks)
-    sampler = Sampler(chains=DEMO_CHAINS, warmup=DEMO_WARMUP, draws=DEMO_DRAWS, seed=seed)
+    sampler = Sampler(
+        chains=DEMO_CHAINS,
+        warmup=DEMO_WARMUP,
+        draws=DEMO_DRAWS,
+        seed=seed,
+        dense_mass=DEMO_DENSE_MASS,
+    )
     with warnings.catch_warnings():  # the diagnostics are reported in the section instead
         warnings.simplefilter("ignore", DiagnosticsWarning)
         result = synthetic_posterior(trials, truth, task, out / "hierarchical", sampler)
@@ -87,10 +101,12 @@ def demo_lines(section: dict | None, rel: Callable[[str | Path], str]) -> list[s
     diag = section["summary"]["diagnostics"]
     problems = "; ".join(diag.get("problems", [])) or "none"
     lines += [
-        f"Task {section['task']}: every subject's rewards and discounts drawn from population "
-        f"distributions, sampled with NUTS ({s['chains']} chains x ({s['warmup']} warm-up + "
-        f"{s['draws']} draws); `pmirl infer` samples 4 x (1000 + 1000)). Forest plot: posterior "
-        "means and 95% intervals per subject, the population on top, the true values marked.",
+        f"A quick look, not a full fit: task {section['task']}, every subject's rewards and "
+        f"discounts drawn from population distributions, sampled with NUTS ({s['chains']} "
+        f"chains x ({s['warmup']} warm-up + {s['draws']} draws)); too short for reliable "
+        "intervals (see the diagnostics below). For a full run use `pmirl infer DATA --task N "
+        "--out DIR` (4 chains x (1000 + 1000)). Forest plot: posterior means and 95% intervals "
+        "per subject, the population on top, the true values marked.",
         "",
         f"![hierarchical fit]({rel(section['files']['forest'])})",
         "",
