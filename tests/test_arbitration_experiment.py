@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pickle
 
@@ -77,9 +78,10 @@ def test_config_errors():
     assert only.rules == ("sum", "schedule")  # the reference is always compared
 
 
-def test_every_rule_fit_is_a_work_unit_and_a_dask_cluster_gives_the_same_results(tiny, tmp_path):
+def test_every_rule_fit_is_a_work_unit_and_a_dask_cluster_gives_the_same_results(tmp_path):
     """Per task: the pooled fit, its 2 folds, and each of 2 subjects' fit and 2 folds (9 units)
-    on a real 2-worker cluster give the same rows, fits and walks as in this process."""
+    on a real 2-worker cluster give the same rows, fits and walks as in this process (two
+    rules: the cheap ones)."""
     distributed = pytest.importorskip("distributed")
     from _cluster import on_local_cluster, untimed
 
@@ -88,8 +90,10 @@ def test_every_rule_fit_is_a_work_unit_and_a_dask_cluster_gives_the_same_results
     from pmirl.navigation.decisions import decisions
     from pmirl.report import to_jsonable
 
-    here, _ = tiny
-    config = tiny_config(tmp_path)
+    config = dataclasses.replace(
+        tiny_config(tmp_path), fits=RuleFits(("sum", "state-weights"), folds=2, n_starts=1)
+    )
+    here = arbitration.run(config, tmp_path / "here", progress=False).summary
     trials, _ = load_trials(config.data, None, None, None, None)
     data, _ = decisions(trials, config.navigation)
     jobs = task_jobs(data, config.study, 0)
@@ -102,7 +106,7 @@ def test_every_rule_fit_is_a_work_unit_and_a_dask_cluster_gives_the_same_results
     fold = ("pooled", None, "fold", 1)
     np.testing.assert_array_equal(again[fold].weights, jobs[fold].weights)
     with on_local_cluster() as client, distributed.get_task_stream(client) as stream:
-        there = arbitration.run(config, tmp_path / "out", progress=False).summary
+        there = arbitration.run(config, tmp_path / "there", progress=False).summary
     assert len(stream.data) == len(jobs)
     for part in ("rows", "fits", "walks", "humans"):
         assert untimed(to_jsonable(there[part])) == untimed(to_jsonable(here[part])), part

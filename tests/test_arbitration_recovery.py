@@ -63,6 +63,23 @@ def test_each_data_set_is_a_work_unit_and_a_dask_cluster_gives_the_same_results(
         assert untimed(to_jsonable(there[part])) == untimed(to_jsonable(here[part])), part
 
 
+def test_worker_processes_give_the_same_results(reduced, tmp_path):
+    """The units and their results cross process boundaries (pickled) on a local cluster of 2
+    worker processes (``parallel.cluster(workers=2)``, as ``--workers 2``): the same results."""
+    pytest.importorskip("distributed")
+    from _cluster import untimed
+
+    from pmirl import parallel
+    from pmirl.report import to_jsonable
+
+    _, here = reduced
+    with parallel.cluster(workers=2) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        there = recovery.run(recovery.Config(**REDUCED), tmp_path, progress=False)
+    for part in ("datasets", "recovery", "confusion"):
+        assert untimed(to_jsonable(there[part])) == untimed(to_jsonable(here[part])), part
+
+
 def test_true_parameters_fit_each_rule():
     for rule in RULES:
         model = rule_model(rule)
