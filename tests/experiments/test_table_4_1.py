@@ -68,6 +68,39 @@ def test_sum_objects_single_setting_without_intervals(tmp_path):
     assert "thesis, recovered" not in (tmp_path / "table-4.1.md").read_text()
 
 
+def test_on_a_dask_cluster_every_job_is_a_work_unit_with_the_same_records(tmp_path):
+    """Layouts x settings (and the policy-equivalent set) as units on a real 2-worker cluster
+    (through ``parallel.cluster``): the records equal the thread pool's in this process."""
+    distributed = pytest.importorskip("distributed")
+    from _cluster import on_local_cluster, untimed
+
+    from pmirl.report import to_jsonable
+
+    config = Config(
+        size=5,
+        n_objects=1,
+        n_layouts=2,
+        tasks=(THESIS_TASKS[2],),
+        intervals=None,
+        equivalence_grid=5,
+        interval_layouts=1,
+    )
+    here = run(config, tmp_path / "here", progress=False)
+    with on_local_cluster() as client, distributed.get_task_stream(client) as stream:
+        there = run(config, tmp_path / "there", progress=False)
+    assert len(stream.data) == 2 * 2 + 1  # layouts x settings, one equivalent set
+
+    def same(result):
+        fits = untimed(to_jsonable(result["tasks"]))
+        for task in fits.values():
+            for setting in config.settings:
+                for record in task[setting]:
+                    record.pop("fit_seconds")
+        return fits, to_jsonable(result["rows"])
+
+    assert same(there) == same(here)
+
+
 def test_config_rejects_bad_input():
     with pytest.raises(ValueError, match="r_1..r_M"):
         Config(tasks=((1.0, 1.0, 0.9),))

@@ -55,6 +55,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from pmirl import report as _common
+from pmirl._threads import single_threaded_blas
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.fitting import METHODS, fit
 from pmirl.fitting.intervals import profile_intervals
@@ -70,6 +71,7 @@ from pmirl.metrics import policy_agreement
 from pmirl.model import ModularModel
 from pmirl.modules import OBJECT_MODES, Module
 from pmirl.objective import Objective
+from pmirl.parallel import active_client, map_units
 from pmirl.report import fmt, markdown_table, spawn_seeds, write_csv, write_json
 from pmirl.thesis import TABLE_4_1_RECOVERED as THESIS_RECOVERED
 from pmirl.thesis import TABLE_4_1_TASKS as THESIS_TASKS
@@ -463,23 +465,42 @@ def _run_job(config: Config, models, layouts, seeds, advance, job: tuple):
     return rec
 
 
+def _quiet(*_args, **_kwargs) -> None:
+    return None
+
+
+def _table_unit(unit: tuple, seed: int = 0):
+    """One job of :func:`_task_jobs` as a Dask work unit (:func:`pmirl.parallel.map_units`):
+    ``unit = (config, models, layouts, seeds, job)``; its seeds are the layout's (``seed``, the
+    unit's, is not used), so the record is the one the thread pool gives."""
+    config, models, layouts, seeds, job = unit
+    return _run_job(config, models, layouts, seeds, _quiet, job)
+
+
 def _all_records(config: Config, models, layouts, seeds, advance) -> dict[int, dict[str, list]]:
     """Every task's fits per setting and policy-equivalent sets: ``{t: {"equivalent": [...],
     setting: [record per layout]}}``.
 
-    The jobs are independent and seeded per layout, so they all run in one pool of threads on
-    the cores (:func:`pmirl.fitting.pool.thread_map`; CMA-ES with restarts: one at a time); the
-    records do not depend on it.
+    The jobs are independent and seeded per layout. In this process they all run in one pool
+    of threads on the cores (:func:`pmirl.fitting.pool.thread_map`; CMA-ES with restarts: one
+    at a time); inside a :func:`pmirl.parallel.cluster` block each is a work unit on that Dask
+    cluster (:func:`_table_unit`). The records do not depend on it.
     """
     jobs = [
         j
         for t, task in enumerate(config.tasks)
         for j in _task_jobs(config, models, task, t, layouts)
     ]
-    threads = None if thread_safe(config.method, config.restarts) else 1
-    done = thread_map(
-        lambda job: _run_job(config, models, layouts, seeds, advance, job), jobs, threads
-    )
+    if active_client() is not None:
+        units = {job[:4]: (config, models, layouts, seeds, job) for job in jobs}
+        steps = {key: int(key[0] == "fit") for key in units}  # the bar counts fits
+        mapped = single_threaded_blas(map_units)(_table_unit, units, advance=advance, steps=steps)
+        done = list(mapped.values())
+    else:
+        threads = None if thread_safe(config.method, config.restarts) else 1
+        done = thread_map(
+            lambda job: _run_job(config, models, layouts, seeds, advance, job), jobs, threads
+        )
     records = {
         t: {"equivalent": [], **{s: [] for s in config.settings}} for t in range(len(config.tasks))
     }
