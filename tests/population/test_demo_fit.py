@@ -49,11 +49,10 @@ def test_fit_of_the_simulated_study_shows_truth_beside_the_posterior(monkeypatch
 
 
 def test_the_demo_sampler_is_a_quick_look():
-    """The demo's fit stays small: 2 chains (R-hat needs two), a few hundred iterations, the
-    diagonal mass matrix (cheaper to compile), and the report says how to run a full fit."""
+    """The demo's fit stays small: 2 chains (R-hat needs two), at most a few hundred
+    iterations (the report says how to run a full fit)."""
     assert demo_fit.DEMO_CHAINS == 2
     assert demo_fit.DEMO_WARMUP + demo_fit.DEMO_DRAWS <= 300
-    assert demo_fit.DEMO_DENSE_MASS is False
 
 
 @pytest.mark.parametrize("section", [None])

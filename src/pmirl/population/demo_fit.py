@@ -17,16 +17,12 @@ from pathlib import Path
 from pmirl.report import fmt
 
 DEMO_CHAINS, DEMO_WARMUP, DEMO_DRAWS = 2, 100, 100
-"""The demo's quick look: 2 chains of 100 warm-up and 100 draws with a diagonal mass matrix
-(:data:`DEMO_DENSE_MASS`), started from the Laplace warm start. Compilation dominates at this
-size (NumPyro's NUTS program and the objective's gradient: ~11 of ~20 CPU seconds on the shared
-2-core machine, 2026-12-16; 2 x (300 + 300) with a dense mass matrix took ~32), so fewer draws
-would save little; the diagnostics are reported, not hidden (R-hat and ESS usually miss their
-thresholds at this length). ``pmirl infer`` defaults to 4 x (1000 + 1000)."""
-
-DEMO_DENSE_MASS = False
-"""The demo adapts a diagonal mass matrix: the dense one costs ~4 CPU seconds more to compile
-(docs/population.md), more than its gain over 200 iterations."""
+"""The demo's quick look: 2 chains of 100 warm-up and 100 draws, started from the Laplace warm
+start (dense mass matrix, as ``pmirl infer``). Compilation dominates at this size (NumPyro's NUTS
+program and the objective's gradient: ~11 of ~23 CPU seconds on the shared 2-core machine,
+2026-12-16; 2 x (300 + 300) took ~32, a diagonal mass matrix ~31 through longer trees), so
+fewer draws would save little; the diagnostics are reported, not hidden (R-hat and ESS miss
+their thresholds at this length). ``pmirl infer`` defaults to 4 x (1000 + 1000)."""
 
 
 def bayes_available() -> bool:
@@ -77,7 +73,6 @@ def demo_posterior(
         warmup=DEMO_WARMUP,
         draws=DEMO_DRAWS,
         seed=seed,
-        dense_mass=DEMO_DENSE_MASS,
     )
     with warnings.catch_warnings():  # the diagnostics are reported in the section instead
         warnings.simplefilter("ignore", DiagnosticsWarning)
