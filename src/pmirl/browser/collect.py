@@ -26,7 +26,7 @@ from pmirl.browser import tables
 from pmirl.browser.predict import trial_predictions
 from pmirl.browser.settings import model_from_settings, navigation_config, theta_of
 from pmirl.browser.sources import SKIP_FOLDERS, ResultFile, find_results, resolve_data
-from pmirl.browser.walks import modular_walk, reflex_walk
+from pmirl.browser.walks import trial_walks
 from pmirl.data.io import read_trials
 from pmirl.data.trial import Trial
 from pmirl.model import ModularModel
@@ -34,6 +34,7 @@ from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.report import spawn_seeds
 
 FIGURE_BUDGET_BYTES = 6_000_000
+WALK_BATCH = 64  # trials whose agents walk in lockstep at a time (memory; the progress bar)
 """PNGs are embedded until their total reaches this (the page stays under 10 MB)."""
 
 
@@ -154,8 +155,11 @@ def _walk_points(walk: Trial) -> list:
     return _r(walk.position, 3)
 
 
-def trial_entry(trial: Trial, fitted: Fitted | None, seed: int, walks: bool = True) -> dict:
-    """Everything the trial browser draws for one trial (module docstring)."""
+def trial_entry(
+    trial: Trial, fitted: Fitted | None, walked: tuple[Trial | None, Trial] | None = None
+) -> dict:
+    """Everything the trial browser draws for one trial (module docstring); ``walked``: the
+    agents' walks (:func:`pmirl.browser.walks.trial_walks`), None for none."""
     entry = {
         "id": f"{trial.subject}/{trial.task}/{trial.trial}",
         "subject": trial.subject,
@@ -174,9 +178,8 @@ def trial_entry(trial: Trial, fitted: Fitted | None, seed: int, walks: bool = Tr
         "modular": None,
         "reflex": None,
     }
-    if walks:
-        config = fitted.config if fitted else NavigationConfig()
-        entry["reflex"] = _walk_points(reflex_walk(trial, config))
+    if walked is not None:
+        entry["reflex"] = _walk_points(walked[1])
     if fitted is None:
         return entry
     pred = trial_predictions(trial, fitted.config, fitted.model, fitted.theta)
@@ -191,9 +194,8 @@ def trial_entry(trial: Trial, fitted: Fitted | None, seed: int, walks: bool = Tr
         "p": _r(pred["p"], 4),
         "q": _r(pred["q"], 4),
     }
-    if walks:
-        walked = modular_walk(trial, fitted.model, fitted.theta, fitted.config, seed)
-        entry["modular"] = _walk_points(walked)
+    if walked is not None and walked[0] is not None:
+        entry["modular"] = _walk_points(walked[0])
     return entry
 
 
@@ -264,13 +266,17 @@ def collect(
     if advance is not None and hasattr(advance, "set_total"):
         advance.set_total(len(trials))
     entries = []
-    for trial, trial_seed in zip(trials, spawn_seeds(seed, len(trials)), strict=True):
-        fitted = next((f for f in fits if f.covers(trial)), None)
-        entry = trial_entry(trial, fitted, trial_seed, walks)
-        entry["source"] = entry["source"].replace(f"{root}/", "")  # shorter: within the data
-        entries.append(entry)
-        if advance is not None:
-            advance()
+    seeds = spawn_seeds(seed, len(trials))
+    covering = [next((f for f in fits if f.covers(trial)), None) for trial in trials]
+    for start in range(0, len(trials), WALK_BATCH):
+        batch = slice(start, start + WALK_BATCH)
+        walked = trial_walks(trials[batch], covering[batch], seeds[batch]) if walks else None
+        for k, (trial, fitted) in enumerate(zip(trials[batch], covering[batch], strict=True)):
+            entry = trial_entry(trial, fitted, walked[k] if walked else None)
+            entry["source"] = entry["source"].replace(f"{root}/", "")  # shorter: in the data
+            entries.append(entry)
+            if advance is not None:
+                advance()
     other = [r.label for r in results if r not in same]
     notes = list(skipped) + [
         f"{label}: computed on other data; shown in the study views only" for label in other

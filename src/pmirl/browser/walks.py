@@ -1,6 +1,6 @@
-"""Agents walking a human trial's scene from the human's start: the modular agent and Reflex.
+"""Agents walking human trials' scenes from the humans' starts: the modular agent and Reflex.
 
-Both walk with :func:`pmirl.navigation.simulate.agent_walks` (as in thesis Figure 4.4): from
+They walk with :func:`pmirl.navigation.simulate.agent_walk_jobs` (as in thesis Figure 4.4): from
 the trial's first kept sample with its heading, at the trial's median step, until the end
 point or twice the human's number of steps.
 
@@ -8,26 +8,48 @@ point or twice the human's number of steps.
   seeded;
 - the **Reflex** agent (:class:`pmirl.navigation.agents.ReflexAgent`, thesis Table 4.2) goes
   greedily for the nearest target or away from the nearest obstacle, whichever is closer.
+
+All walks of a batch of trials move in lockstep (:func:`pmirl.navigation.lockstep.walk_many`:
+one agent call per step for all walks of an agent); each walk is the same, bit for bit, as
+when it walks alone.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Sequence
+from typing import Any
 
 from pmirl.data.trial import Trial
-from pmirl.model import ModularModel
 from pmirl.navigation.agents import ModularAgent, ReflexAgent
 from pmirl.navigation.decisions import NavigationConfig
-from pmirl.navigation.simulate import agent_walks
+from pmirl.navigation.lockstep import walk_many
+from pmirl.navigation.simulate import agent_walk_jobs
 
 
-def modular_walk(
-    trial: Trial, model: ModularModel, theta: np.ndarray, config: NavigationConfig, seed: int
-) -> Trial:
-    """The modular agent with ``theta`` walking ``trial``'s scene (softmax, seeded)."""
-    return agent_walks(trial, ModularAgent(model, theta), config, "softmax", [seed])[0]
+def trial_walks(
+    trials: Sequence[Trial], fitted: Sequence[Any | None], seeds: Sequence[int]
+) -> list[tuple[Trial | None, Trial]]:
+    """``(modular walk, Reflex walk)`` through each trial's scene, walked together.
 
-
-def reflex_walk(trial: Trial, config: NavigationConfig) -> Trial:
-    """The thesis's Reflex agent walking ``trial``'s scene (greedy: deterministic)."""
-    return agent_walks(trial, ReflexAgent(), config, "greedy", [0])[0]
+    Args:
+        trials: the human trials.
+        fitted: per trial, its fit (anything with ``model``, ``theta`` and ``config``:
+            :class:`pmirl.browser.collect.Fitted`) or None (no modular walk; Reflex walks
+            with the default :class:`NavigationConfig`).
+        seeds: per trial, the seed of the modular agent's softmax walk.
+    """
+    reflex, default = ReflexAgent(), NavigationConfig()
+    agents: dict[int, ModularAgent] = {}
+    batches: dict[int, tuple[NavigationConfig, list[tuple[int, int, Any]]]] = {}
+    for i, (trial, fit, seed) in enumerate(zip(trials, fitted, seeds, strict=True)):
+        config = fit.config if fit is not None else default
+        jobs = batches.setdefault(id(config), (config, []))[1]
+        jobs.append((i, 1, agent_walk_jobs(trial, reflex, config, "greedy", [0])[0]))
+        if fit is not None:
+            agent = agents.setdefault(id(fit), ModularAgent(fit.model, fit.theta))
+            jobs.append((i, 0, agent_walk_jobs(trial, agent, config, "softmax", [seed])[0]))
+    walked: list[list[Trial | None]] = [[None, None] for _ in trials]
+    for config, jobs in batches.values():
+        for (i, kind, _), walk in zip(jobs, walk_many([j for *_, j in jobs], config), strict=True):
+            walked[i][kind] = walk
+    return [(modular, reflex_walk) for modular, reflex_walk in walked]
