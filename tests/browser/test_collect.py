@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from pmirl.browser.collect import choose_data, collect
+from pmirl.browser.collect import choose_data, collect, fitted_models
 from pmirl.browser.predict import module_q_values
 from pmirl.browser.sources import classify, find_results, resolve_data
 from pmirl.navigation.agents import ModularAgent
@@ -126,3 +126,29 @@ def test_a_fit_on_other_decisions_gets_a_note_not_intervals(tmp_path, study):
     assert content["parameters"][0]["intervals"] == {}
     assert any("decisions, the fit had" in n for n in content["notes"])
     assert content["trials"][0]["modular"] is None and content["trials"][0]["reflex"] is None
+
+
+def test_walks_in_lockstep_equal_each_walk_alone(study):
+    """trial_walks walks every trial's agents together; each walk is the one it walks alone."""
+    from pmirl.browser.walks import trial_walks
+    from pmirl.navigation.agents import ReflexAgent
+    from pmirl.navigation.decisions import NavigationConfig
+    from pmirl.navigation.simulate import agent_walks
+
+    trials = study["trials"]
+    fitted = fitted_models(find_results(study["out"])[0])[0]
+    config = fitted.config
+    covering = [fitted, None] + [fitted] * (len(trials) - 2)
+    seeds = list(range(11, 11 + len(trials)))
+    walked = trial_walks(trials, covering, seeds)
+    for trial, cover, seed, (modular, reflex) in zip(trials, covering, seeds, walked, strict=True):
+        own = config if cover is not None else NavigationConfig()
+        alone = agent_walks(trial, ReflexAgent(), own, "greedy", [0])[0]
+        np.testing.assert_array_equal(reflex.position, alone.position)
+        if cover is None:
+            assert modular is None
+            continue
+        agent = ModularAgent(fitted.model, fitted.theta)
+        alone = agent_walks(trial, agent, config, "softmax", [seed])[0]
+        np.testing.assert_array_equal(modular.position, alone.position)
+        np.testing.assert_array_equal(modular.heading, alone.heading)
