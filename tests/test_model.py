@@ -153,3 +153,26 @@ def test_discount_zero_just_off_the_object_is_zero_with_finite_gradient():
     np.testing.assert_array_equal(model.q_values(theta, f)[0], [1.0, 0.0, 0.0])
     _, grad = Objective(model, Demonstrations(f, np.array([0]))).value_and_grad(theta)
     assert np.all(np.isfinite(grad))
+
+
+def test_unpack_numpy_theta_gives_numpy_arrays_equal_to_the_jax_path():
+    import jax.numpy as jnp
+
+    model = ModularModel(
+        (
+            Module("a", radius_bounds=(0.0, 2.0)),
+            Module("b", fixed_discount=0.5),
+            Module("c", fixed_reward=0.25),
+        ),
+        estimate_eta=True,
+    )
+    theta = np.random.default_rng(3).uniform(0.1, 0.9, model.n_parameters)
+    numpy_out = model.unpack(theta)
+    jax_out = model.unpack(jnp.asarray(theta))
+    for a, b in zip(numpy_out[:3], jax_out[:3], strict=True):
+        assert isinstance(a, np.ndarray) and a.dtype == np.float64
+        np.testing.assert_array_equal(a, np.asarray(b))
+    assert numpy_out[3] == jax_out[3]
+    assert numpy_out[1][1] == 0.5 and numpy_out[0][2] == 0.25  # fixed values kept
+    model.unpack(theta)  # no state shared between calls
+    np.testing.assert_array_equal(model.unpack(theta)[0], numpy_out[0])
