@@ -151,4 +151,5 @@ def test_walks_in_lockstep_equal_each_walk_alone(study):
         agent = ModularAgent(fitted.model, fitted.theta)
         alone = agent_walks(trial, agent, config, "softmax", [seed])[0]
         np.testing.assert_array_equal(modular.position, alone.position)
-        np.testing.assert_array_equal(modular.heading, alone.heading)
+        np.testing.assert_array_equal(modular.heading_deg, alone.heading_deg)
+        np.testing.assert_array_equal(modular.target_removed_at, alone.target_removed_at)
