@@ -76,8 +76,9 @@ class Sampler:
         init: ``"laplace"`` (default: chains start dispersed around the subjects' modes, with
             the mass matrix of that Laplace approximation; :mod:`pmirl.population.warmstart`)
             or ``"uniform"`` (NumPyro's ``init_to_uniform(radius=1)``, identity mass matrix).
-        dtype: the features' type in the likelihood (``"float32"``, default: the decays in
-            float32, Q and all sums float64; ``"float64"``).
+        dtype: the features' type in the likelihood (``"float32"``, default: each decision in
+            float32, the sum over decisions in float64, :class:`pmirl.objective.Objective`;
+            ``"float64"``).
     """
 
     chains: int = 4
