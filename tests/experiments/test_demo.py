@@ -187,8 +187,8 @@ def _untimed_json(out) -> dict:
 
 @pytest.mark.slow
 def test_demo_lanes_give_the_same_results_in_one_or_two_threads(tmp_path, monkeypatch):
-    """The two lanes of the demo (fits and their figures; Figures 4.6/4.7 and the hierarchical
-    fit) run in threads: every number and figure table is the same one after the other."""
+    """The lanes of the demo (fits and their figures; Figures 4.6/4.7; the hierarchical fit)
+    run in threads: every number and figure table is the same one after the other."""
     config = Config(quick=True, seed=2, other_figures=True)
     results = {}
     for threads in ("2", "1"):

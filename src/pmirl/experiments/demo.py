@@ -489,16 +489,17 @@ def _figures(names, fields, trials, fits, out, advance) -> tuple[dict, dict]:
 
 @dataclass(frozen=True)
 class _Lanes:
-    """The demo's two independent lanes of work after the data, run at the same time in
+    """The demo's three independent lanes of work after the data, run at the same time in
     threads (:func:`pmirl.fitting.pool.thread_map`; ``PMIRL_THREADS=1``: one after the other):
 
     1. the pooled fits and their evaluation, then the figures drawn from those fits
        (:data:`FIGURES`);
-    2. the steps that fit on their own: :data:`OTHER_FIGURES` and the hierarchical fit.
+    2. the figures that fit on their own: :data:`OTHER_FIGURES`;
+    3. the hierarchical fit.
 
     Each step has its own seeds and no step reads another's results across the lanes, so the
     results do not depend on the threads (tested). XLA runs without Python's lock: one lane's
-    compilations and fits overlap the other's Python (the walks, the plots). Lane 2 runs in
+    compilations and fits overlap the others' Python (the walks, the plots). The lanes run in
     threads only with L-BFGS (CMA-ES with restarts reseeds NumPy's global generator).
     """
 
@@ -525,9 +526,12 @@ class _Lanes:
         return done, figures, {**timings, **figure_times}
 
     def others(self) -> tuple:
-        """Lane 2: ``(figures, hierarchical, timings)``."""
+        """Lane 2: ``(figures, timings)``."""
         names = OTHER_FIGURES if self.settings["other_figures"] else ()
-        figures, timings = _figures(names, self.fields, self.trials, {}, self.out, self.advance)
+        return _figures(names, self.fields, self.trials, {}, self.out, self.advance)
+
+    def hierarchical(self) -> tuple:
+        """Lane 3: ``(hierarchical, timings)``."""
         self.advance(0, description="hierarchical Bayesian fit")
         tick = time.perf_counter()
         hierarchical = demo_posterior(
@@ -538,15 +542,16 @@ class _Lanes:
             self.settings["quick"],
             self.settings["seed"],
         )
-        timings["hierarchical"] = time.perf_counter() - tick
-        return figures, hierarchical, timings
+        return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
     def run(self) -> tuple:
-        """Both lanes: ``(fitted, figures, hierarchical, timings)`` in the serial order."""
+        """The lanes: ``(fitted, figures, hierarchical, timings)``. The longest (the
+        hierarchical fit) starts first, lane 2 when a thread is free."""
         threads = None if self.settings["method"] == "lbfgs" else 1
-        first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
+        lanes = [self.hierarchical, self.fitted, self.others]
+        third, first, second = thread_map(lambda lane: lane(), lanes, threads)
         figures = {**first[1], **second[0]}
-        return first[0], figures, second[1], {**first[2], **second[2]}
+        return first[0], figures, third[0], {**first[2], **second[1], **third[1]}
 
 
 def _n_steps(settings, trials, folds, fields, model) -> int:
