@@ -124,3 +124,16 @@ def test_scenes_of_different_widths_walk_together():
 def test_job_checks_sampling():
     with pytest.raises(ValueError, match="sampling"):
         WalkJob(generate_scene(0), RandomAgent(), sampling="argmax")
+
+
+def test_scenes_with_the_same_width_but_other_modules_walk_together():
+    """Two scenes with 3 + 2 and 2 + 3 targets + obstacles have the same number of feature
+    columns under ``k_nearest=None`` but other modules per column: each keeps its own."""
+    config = NavigationConfig(k_nearest=None)
+    reflex = ReflexAgent()
+    scenes = [generate_scene(41, n_targets=3, n_obstacles=2), generate_scene(42, 2, 3)]
+    jobs = [WalkJob(s, reflex, i, 80, "greedy") for i, s in enumerate(scenes)]
+    for job, trial in zip(jobs, walk_many(jobs, config), strict=True):
+        _same(
+            trial, walk(job.scene, reflex, config, seed=job.seed, max_steps=80, sampling="greedy")
+        )

@@ -138,11 +138,11 @@ def _queues(jobs: Sequence[WalkJob]) -> list[deque[int]]:
 
 def _scores(walkers: Sequence[_Walker]) -> list[np.ndarray]:
     """Each walker's row of its agent's scores: one call per agent object, sampling and
-    number of feature columns (``k_nearest=None`` gives each scene its own)."""
+    feature columns' modules (``k_nearest=None`` gives each scene its own columns)."""
     states = [w.state() for w in walkers]
-    groups: dict[tuple[int, str, int], list[int]] = {}
+    groups: dict[tuple[int, str, bytes], list[int]] = {}
     for i, (w, state) in enumerate(zip(walkers, states, strict=True)):
-        key = (id(w.job.agent), w.job.sampling, state.present.size)
+        key = (id(w.job.agent), w.job.sampling, state.module_of.tobytes())
         groups.setdefault(key, []).append(i)
     rows: list[np.ndarray] = [np.empty(0)] * len(walkers)
     for (_, sampling, _), members in groups.items():
