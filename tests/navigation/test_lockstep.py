@@ -7,9 +7,9 @@ import pytest
 
 from pmirl.navigation.agents import ModularAgent, RandomAgent, ReflexAgent
 from pmirl.navigation.decisions import NavigationConfig
-from pmirl.navigation.lockstep import WalkJob, walk_many
+from pmirl.navigation.lockstep import WalkJob, _Walker, walk_many
 from pmirl.navigation.scenes import generate_scene
-from pmirl.navigation.simulate import simulate_study, synthetic_model, walk
+from pmirl.navigation.simulate import decisions_of, simulate_study, synthetic_model, walk
 
 
 def _modular(rewards=(0.3, -0.3, 0.4), discounts=(0.6, 0.5, 0.7), eta=60.0) -> ModularAgent:
@@ -128,10 +128,15 @@ def test_job_checks_sampling():
 
 def test_scenes_with_the_same_width_but_other_modules_walk_together():
     """Two scenes with 3 + 2 and 2 + 3 targets + obstacles have the same number of feature
-    columns under ``k_nearest=None`` but other modules per column: each keeps its own."""
+    columns under ``k_nearest=None`` but other modules per column: they are scored apart
+    (one batch of both would be refused by ``decisions_of``)."""
     config = NavigationConfig(k_nearest=None)
     reflex = ReflexAgent()
-    scenes = [generate_scene(41, n_targets=3, n_obstacles=2), generate_scene(42, 2, 3)]
+    scenes = [generate_scene(41, n_targets=3, n_obstacles=2)]
+    scenes.append(generate_scene(42, n_targets=2, n_obstacles=3))
+    states = [_Walker(WalkJob(s, reflex), config).state() for s in scenes]
+    with pytest.raises(ValueError, match="other modules"):
+        decisions_of(states)
     jobs = [WalkJob(s, reflex, i, 80, "greedy") for i, s in enumerate(scenes)]
     for job, trial in zip(jobs, walk_many(jobs, config), strict=True):
         _same(

@@ -213,6 +213,8 @@ def decisions_of(states: Sequence[WalkState]) -> NavigationDecisions:
     share the batch.
     """
     config = states[0].config
+    if any(not np.array_equal(s.module_of, states[0].module_of) for s in states[1:]):
+        raise ValueError("decisions_of: the walks' feature columns belong to other modules")
     p = np.stack([s.position for s in states])
     heading = np.array([s.heading_deg for s in states])
     step = np.array([s.step_length for s in states])
