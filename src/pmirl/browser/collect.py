@@ -34,8 +34,9 @@ from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.report import spawn_seeds
 
 FIGURE_BUDGET_BYTES = 6_000_000
-WALK_BATCH = 64  # trials whose agents walk in lockstep at a time (memory; the progress bar)
 """PNGs are embedded until their total reaches this (the page stays under 10 MB)."""
+WALK_BATCH = 64
+"""Trials whose agents walk in lockstep at a time (bounds memory; keeps the progress bar moving)."""
 
 
 @dataclass

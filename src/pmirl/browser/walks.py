@@ -17,6 +17,7 @@ when it walks alone.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 from pmirl.data.trial import Trial
@@ -40,16 +41,17 @@ def trial_walks(
     """
     reflex, default = ReflexAgent(), NavigationConfig()
     agents: dict[int, ModularAgent] = {}
-    batches: dict[int, tuple[NavigationConfig, list[tuple[int, int, Any]]]] = {}
+    batches: dict[NavigationConfig, list[tuple[int, int, Any]]] = {}
     for i, (trial, fit, seed) in enumerate(zip(trials, fitted, seeds, strict=True)):
         config = fit.config if fit is not None else default
-        jobs = batches.setdefault(id(config), (config, []))[1]
-        jobs.append((i, 1, agent_walk_jobs(trial, reflex, config, "greedy", [0])[0]))
+        jobs = batches.setdefault(config, [])
+        job = agent_walk_jobs(trial, reflex, config, "greedy", [0])[0]
+        jobs.append((i, 1, job))
         if fit is not None:
             agent = agents.setdefault(id(fit), ModularAgent(fit.model, fit.theta))
-            jobs.append((i, 0, agent_walk_jobs(trial, agent, config, "softmax", [seed])[0]))
+            jobs.append((i, 0, replace(job, agent=agent, sampling="softmax", seed=seed)))
     walked: list[list[Trial | None]] = [[None, None] for _ in trials]
-    for config, jobs in batches.values():
+    for config, jobs in batches.items():
         for (i, kind, _), walk in zip(jobs, walk_many([j for *_, j in jobs], config), strict=True):
             walked[i][kind] = walk
     return [(modular, reflex_walk) for modular, reflex_walk in walked]
