@@ -43,6 +43,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from pmirl._threads import single_threaded_blas
 from pmirl.features import Demonstrations
 from pmirl.fitting import FitResult, fit
 from pmirl.model import ModularModel
@@ -148,6 +149,7 @@ def _no_progress(*_args, **_kwargs) -> None:
     return None
 
 
+@single_threaded_blas
 def map_units(
     fn: Callable[[Any, int], T],
     units: Mapping[Hashable, Any],

@@ -44,7 +44,6 @@ from pathlib import Path
 import numpy as np
 
 from pmirl._checks import check_choice
-from pmirl._threads import single_threaded_blas
 from pmirl.arbitration import RULES
 from pmirl.data.io import load_trials
 from pmirl.data.trial import Trial
@@ -446,7 +445,7 @@ def _fit_all(config: Config, data: dict, seeds: dict, enabled: bool) -> dict:
         for key, job in task_jobs(data[task], config.study, seeds[task], config.by).items()
     }
     with progress(len(jobs), "arbitration rules: fits", enabled) as advance:
-        done = single_threaded_blas(map_units)(run_rules_job, jobs, advance=advance)
+        done = map_units(run_rules_job, jobs, advance=advance)
     return {task: {k[1:]: v for k, v in done.items() if k[0] == task} for task in data}
 
 

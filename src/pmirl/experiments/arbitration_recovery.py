@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 from pmirl import report
-from pmirl._threads import single_threaded_blas
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.arbitration_study import (
     TRUE_PARAMETERS,
@@ -193,7 +192,7 @@ def run(config: Config, out: str | Path, progress: bool = True) -> ExperimentRes
     keys = [(rule, i) for rule in config.rules for i in range(config.n_datasets)]
     units = {key: (*key, config.recovery, int(seed)) for key, seed in zip(keys, seeds, strict=True)}
     with _progress(len(units), progress) as advance:
-        done = single_threaded_blas(map_units)(dataset_unit, units, advance=advance)
+        done = map_units(dataset_unit, units, advance=advance)
     records = [record for record, _ in done.values()]
     rows = [row for _, recovery in done.values() for row in recovery]
     result = confusion(records, config.rules)

@@ -381,9 +381,7 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
     start = time.perf_counter()
     units = learning_units(config)
     with _common.progress(len(units), "Figure 4.2", progress) as advance:
-        done = single_threaded_blas(map_units)(
-            fit_unit, units, advance=advance, steps=dict.fromkeys(units, 1)
-        )
+        done = map_units(fit_unit, units, advance=advance, steps=dict.fromkeys(units, 1))
     records = list(done.values())
     rows = summarize(config, records)
     reach = reach_sizes(config, rows)

@@ -55,7 +55,6 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from pmirl import report as _common
-from pmirl._threads import single_threaded_blas
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.fitting import METHODS, fit
 from pmirl.fitting.intervals import profile_intervals
@@ -494,7 +493,7 @@ def _all_records(config: Config, models, layouts, seeds, advance) -> dict[int, d
     if active_client() is not None:
         units = {job[:4]: (config, models, layouts, seeds, job) for job in jobs}
         steps = {key: int(key[0] == "fit") for key in units}  # the bar counts fits
-        mapped = single_threaded_blas(map_units)(_table_unit, units, advance=advance, steps=steps)
+        mapped = map_units(_table_unit, units, advance=advance, steps=steps)
         done = list(mapped.values())
     else:
         threads = None if thread_safe(config.method, config.restarts) else 1

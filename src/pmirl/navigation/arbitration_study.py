@@ -276,9 +276,7 @@ def task_jobs(data: NavigationDecisions, settings: RuleStudy, seed: int, by=BY) 
 def task_fits(data, settings: RuleStudy, seed: int, by=BY, advance=None) -> dict:
     """The results of :func:`task_jobs` (:func:`pmirl.parallel.map_units`: in this process, or on
     the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block)."""
-    return single_threaded_blas(map_units)(
-        run_rules_job, task_jobs(data, settings, seed, by), advance=advance
-    )
+    return map_units(run_rules_job, task_jobs(data, settings, seed, by), advance=advance)
 
 
 def pooled_results(task, humans, data, settings: RuleStudy, seed: int, done=None):

@@ -203,8 +203,9 @@ class RulesJob:
 def run_rules_job(job: RulesJob, seed: int = 0) -> dict[str, FitResult]:
     """The fits of one :class:`RulesJob` (its own seed; ``seed``, the unit's, is not used).
 
-    BLAS runs on one thread for the unit (:mod:`pmirl._threads`), and the callers hold it at
-    one thread around the whole :func:`pmirl.parallel.map_units` call: on a threaded cluster
+    BLAS runs on one thread for the unit (:mod:`pmirl._threads`), and
+    :func:`pmirl.parallel.map_units` holds it at one thread around the whole call: on a
+    threaded cluster
     the units run side by side in this process, and with the limit set and restored between
     units (multi-threaded OpenBLAS waking up in between) a reduced arbitration recovery took
     7 to 15 s instead of about 1 s (measured at load 9).
@@ -260,9 +261,7 @@ def cross_validate(
     the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block.
     """
     folds, jobs = fold_jobs(data, settings, seed)
-    return held_out_scores(
-        data, settings, folds, single_threaded_blas(map_units)(run_rules_job, jobs, advance=advance)
-    )
+    return held_out_scores(data, settings, folds, map_units(run_rules_job, jobs, advance=advance))
 
 
 def per_trial(values: np.ndarray, keys: np.ndarray) -> np.ndarray:
