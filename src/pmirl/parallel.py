@@ -145,7 +145,8 @@ def active_client() -> Any:
     return _ACTIVE.get()
 
 
-def _no_progress(*_args, **_kwargs) -> None:
+def no_progress(*_args, **_kwargs) -> None:
+    """A progress callback that shows nothing."""
     return None
 
 
@@ -180,7 +181,7 @@ def map_units(
     """
     keys = list(units)
     seeds = [unit_seed(seed, k) for k in keys]
-    advance = advance or _no_progress
+    advance = advance or no_progress
     if client is None and scheduler is None and workers is None:
         client = active_client()
         if client is None:

@@ -70,7 +70,7 @@ from pmirl.metrics import policy_agreement
 from pmirl.model import ModularModel
 from pmirl.modules import OBJECT_MODES, Module
 from pmirl.objective import Objective
-from pmirl.parallel import active_client, map_units
+from pmirl.parallel import active_client, map_units, no_progress
 from pmirl.report import fmt, markdown_table, spawn_seeds, write_csv, write_json
 from pmirl.thesis import TABLE_4_1_RECOVERED as THESIS_RECOVERED
 from pmirl.thesis import TABLE_4_1_TASKS as THESIS_TASKS
@@ -464,16 +464,12 @@ def _run_job(config: Config, models, layouts, seeds, advance, job: tuple):
     return rec
 
 
-def _quiet(*_args, **_kwargs) -> None:
-    return None
-
-
 def _table_unit(unit: tuple, seed: int = 0):
     """One job of :func:`_task_jobs` as a Dask work unit (:func:`pmirl.parallel.map_units`):
     ``unit = (config, models, layouts, seeds, job)``; its seeds are the layout's (``seed``, the
     unit's, is not used), so the record is the one the thread pool gives."""
     config, models, layouts, seeds, job = unit
-    return _run_job(config, models, layouts, seeds, _quiet, job)
+    return _run_job(config, models, layouts, seeds, no_progress, job)
 
 
 def _all_records(config: Config, models, layouts, seeds, advance) -> dict[int, dict[str, list]]:

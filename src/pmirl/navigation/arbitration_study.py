@@ -37,12 +37,10 @@ from pmirl.navigation.rules import (
     held_out_scores,
     per_trial,
     rule_model,
-    run_rules_job,
     scores,
 )
 from pmirl.navigation.scenes import generate_scene
 from pmirl.navigation.simulate import DEFAULT_ETA, SAMPLING, agent_walks, trial_hits, walk
-from pmirl.parallel import map_units
 from pmirl.population.compare import paired_difference
 from pmirl.report import spawn_seeds
 from pmirl.thesis import FIGURE_4_4
@@ -273,16 +271,9 @@ def task_jobs(data: NavigationDecisions, settings: RuleStudy, seed: int, by=BY) 
     return jobs
 
 
-def task_fits(data, settings: RuleStudy, seed: int, by=BY, advance=None) -> dict:
-    """The results of :func:`task_jobs` (:func:`pmirl.parallel.map_units`: in this process, or on
-    the Dask cluster of an enclosing :func:`pmirl.parallel.cluster` block)."""
-    return map_units(run_rules_job, task_jobs(data, settings, seed, by), advance=advance)
-
-
-def pooled_results(task, humans, data, settings: RuleStudy, seed: int, done=None):
-    """Rows, fit summaries and walks of the pooled fits of one task (``done``: the task's
-    :func:`task_fits`, computed here when None)."""
-    done = task_fits(data, settings, seed, ("pooled",)) if done is None else done
+def pooled_results(task, humans, data, settings: RuleStudy, seed: int, done: dict):
+    """Rows, fit summaries and walks of the pooled fits of one task (``done``: the results of
+    the task's :func:`task_jobs`)."""
     keys = trial_keys(data)
     fits = done[("pooled", None, "fit")]
     cv = _group_cv(data, settings.fits, seed, done, ("pooled", None))
@@ -296,12 +287,11 @@ def pooled_results(task, humans, data, settings: RuleStudy, seed: int, done=None
     return rows, _fit_summary(task, "pooled", None, fits), walks
 
 
-def subject_results(task, humans, data, settings: RuleStudy, seed: int, done=None):
+def subject_results(task, humans, data, settings: RuleStudy, seed: int, done: dict):
     """Rows (summed over subjects), fit summaries and walks of the per-subject fits of one
     task; with ``settings.subject_cv`` each subject is cross-validated over its own trials (else
-    the rows' cross-validated columns are NaN). ``done``: the task's :func:`task_fits`
-    (computed here when None)."""
-    done = task_fits(data, settings, seed, ("subject",)) if done is None else done
+    the rows' cross-validated columns are NaN). ``done``: the results of the task's
+    :func:`task_jobs`."""
     keys = trial_keys(data)
     rules = settings.fits.rules
     cv = {r: {"log_likelihood": np.zeros(len(data)), "angle": np.zeros(len(data))} for r in rules}

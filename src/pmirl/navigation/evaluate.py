@@ -60,7 +60,7 @@ from pmirl.navigation.fit import (
     tasks_of,
     without_module,
 )
-from pmirl.parallel import active_client, map_units
+from pmirl.parallel import active_client, map_units, no_progress
 from pmirl.report import fmt, markdown_table, spawn_seeds, to_jsonable
 from pmirl.report import progress as progress_bar
 from pmirl.softmax import per_decision_log_likelihood, softmax_policy
@@ -289,10 +289,6 @@ class EvalSettings:
         }
 
 
-def _no_progress(*args, **kwargs) -> None:
-    return None
-
-
 # ----- one task ----------------------------------------------------------------------------
 
 
@@ -451,7 +447,7 @@ def evaluate_decisions(
     """
     model = model or navigation_model()
     settings = settings or EvalSettings()
-    advance = advance or _no_progress
+    advance = advance or no_progress
     seeds = spawn_seeds(settings.seed, 3 + max(settings.folds, 0))
     out: dict = {"n_decisions": len(data), "n_trials": int(np.unique(trial_keys(data)).size)}
     in_sample, agents = _in_sample(data, model, settings, seeds, advance)
@@ -529,7 +525,7 @@ def evaluate_study(
     return to_jsonable(out)
 
 
-def _evaluate_task(unit: tuple, seed: int, advance=_no_progress) -> dict:
+def _evaluate_task(unit: tuple, seed: int, advance=no_progress) -> dict:
     """One task's evaluation (a work unit; its seeds come from its settings, not ``seed``)."""
     trials, config, model, settings = unit
     data, report = decisions(trials, config)

@@ -59,16 +59,11 @@ class RuleFits:
         if self.n_starts < 1 or self.cmaes_evaluations < 1:
             raise ValueError("n_starts and cmaes_evaluations must be >= 1")
 
-    @classmethod
-    def of(cls, settings) -> RuleFits:
-        """The fit settings of any object with these fields' names (an experiment's Config)."""
-        return settings_from(cls, settings)
-
 
 def settings_from(cls: type, config, **given):
     """An instance of the dataclass ``cls``, each field read from ``config``'s attribute of the
     same name unless ``given``: how an experiment's flat Config becomes the library's settings
-    (:class:`RuleFits`, :class:`pmirl.navigation.arbitration_study.RuleStudy`, ``RuleRecovery``).
+    (:class:`pmirl.navigation.arbitration_study.RuleStudy`).
     """
     names = [f.name for f in dataclasses.fields(cls)]
     return cls(**{n: given[n] if n in given else getattr(config, n) for n in names})
