@@ -19,7 +19,9 @@ def test_reduced_calibration_run(tmp_path):
         sbc=calibration.SBCSettings(replicates=6, nuts=nuts, thin=3),
         seed=2,
     )
-    assert config.sbc.seed == config.sbc.nuts.seed == 2  # the master seed
+    assert config.sbc.seed == 2  # the master seed
+    with pytest.raises(ValueError, match="master seed"):
+        calibration.Config(sbc=calibration.SBCSettings(seed=5), seed=2)
     result = registry.run("calibration", config, tmp_path, progress=False)
     assert set(result.files) == {"csv", "png", "json"}
     summary = json.loads((tmp_path / "calibration.json").read_text())
@@ -73,3 +75,5 @@ def test_the_command_options_and_quick_map_onto_the_nested_settings():
     quick = entry.config_from_options(replicates=100, quick=True).effective()
     assert (quick.sbc.replicates, quick.sbc.nuts.warmup, quick.sbc.nuts.draws) == (20, 150, 200)
     assert (quick.size.n_subjects, quick.size.n_trials) == (2, 2)
+    walks = calibration.Config(size=StudySize(n_subjects=3, n_trials=3, max_steps=123), quick=True)
+    assert walks.effective().size.max_steps == 123  # quick changes the counts only

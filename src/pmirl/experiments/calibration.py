@@ -42,8 +42,8 @@ class Config:
     """Settings of the calibration run.
 
     Args:
-        seed: master seed (the walks, the prior draws, the actions, NUTS; it replaces
-            ``sbc.seed``).
+        seed: master seed (the walks, the prior draws, the actions, NUTS; ``sbc.seed`` is set
+            to it, and a different ``sbc.seed`` is refused).
         size: the synthetic study whose states are kept (:class:`StudySize`: subjects per data
             set, walks per subject; their actions are redrawn in every replicate).
         task: the task whose thesis parameters drive the walks that give the states.
@@ -61,6 +61,12 @@ class Config:
     quick: bool = False
 
     def __post_init__(self) -> None:
+        given = self.sbc.seed
+        if given not in (SBCSettings().seed, self.seed):
+            raise ValueError(
+                f"Config: sbc.seed = {given} differs from the master seed {self.seed}; "
+                "set the master seed (Config.seed, --seed): it seeds everything"
+            )
         object.__setattr__(self, "sbc", dataclasses.replace(self.sbc, seed=self.seed))
 
     def effective(self) -> Config:
@@ -69,7 +75,8 @@ class Config:
             return self
         nuts = dataclasses.replace(self.sbc.nuts, warmup=150, draws=200)
         sbc = dataclasses.replace(self.sbc, replicates=20, nuts=nuts, thin=4)
-        return dataclasses.replace(self, size=StudySize(n_subjects=2, n_trials=2), sbc=sbc)
+        size = dataclasses.replace(self.size, n_subjects=2, n_trials=2)
+        return dataclasses.replace(self, size=size, sbc=sbc)
 
 
 def run(config: Config | None = None, out: str | Path = "results/calibration", progress=True):

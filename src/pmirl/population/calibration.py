@@ -55,7 +55,8 @@ class SBCSettings:
         replicates: number of simulated data sets.
         nuts: NUTS per replicate (:class:`pmirl.population.infer.Sampler`: one chain, the
             ``"uniform"`` start; its warmup steps, draws, target acceptance, tree depth, mass
-            matrix and features' dtype are used; its seed is replaced by ``seed``).
+            matrix and features' dtype are used; its own seed is not: every replicate's NUTS
+            key is split from ``seed``).
         thin: keep every ``thin``-th draw for the ranks (``L = draws // thin``), reducing the
             autocorrelation that would make the histogram look non-uniform.
         bins: rank-histogram bins of the uniformity test.
@@ -76,7 +77,6 @@ class SBCSettings:
                 "SBC settings: nuts must be one chain with init='uniform', got "
                 f"chains={self.nuts.chains}, init={self.nuts.init!r}"
             )
-        object.__setattr__(self, "nuts", dataclasses.replace(self.nuts, seed=self.seed))
 
 
 def prior_draw(pm: PopulationModel, key) -> dict[str, np.ndarray]:
