@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pmirl._checks import check_choice
+from pmirl._checks import check_choice, check_master_seed
 from pmirl.arbitration import RULES
 from pmirl.data.io import load_trials
 from pmirl.data.trial import Trial
@@ -127,7 +127,8 @@ class Config:
         loo: the NUTS settings of PSIS-LOO of each rule's pooled posterior
             (:class:`pmirl.population.infer.Sampler`; ``pmirl reproduce arbitration --loo``:
             2 chains of 300 warmup steps and 300 draws); None (default): no LOO (it is slow).
-            Its chains are seeded by ``seed``: the master seed replaces ``loo.seed``.
+            Its chains are seeded by ``seed``: the master seed replaces ``loo.seed`` (a different
+            ``loo.seed`` is refused).
         seed: master seed (folds, fits, walks, NUTS).
         dpi: resolution of the PNGs.
     """
@@ -162,6 +163,7 @@ class Config:
         if self.loo is not None:
             if bayes_missing():
                 raise ValueError(f"Config: loo needs NumPyro and ArviZ: {bayes_missing()}")
+            check_master_seed("loo.seed", self.loo.seed, Sampler().seed, self.seed, "Config")
             self.loo = dataclasses.replace(self.loo, seed=self.seed)
 
     @property

@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pmirl._checks import check_master_seed
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.navigation.decisions import decisions
 from pmirl.navigation.fit import navigation_model
@@ -61,12 +62,7 @@ class Config:
     quick: bool = False
 
     def __post_init__(self) -> None:
-        given = self.sbc.seed
-        if given not in (SBCSettings().seed, self.seed):
-            raise ValueError(
-                f"Config: sbc.seed = {given} differs from the master seed {self.seed}; "
-                "set the master seed (Config.seed, --seed): it seeds everything"
-            )
+        check_master_seed("sbc.seed", self.sbc.seed, SBCSettings().seed, self.seed, "Config")
         object.__setattr__(self, "sbc", dataclasses.replace(self.sbc, seed=self.seed))
 
     def effective(self) -> Config:
