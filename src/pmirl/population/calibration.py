@@ -27,7 +27,7 @@ from pmirl._jax import jax, jnp
 from pmirl.features import Demonstrations
 from pmirl.model import ModularModel
 from pmirl.population.data import PopulationData
-from pmirl.population.infer import Sampler
+from pmirl.population.infer import Sampler, nuts_kernel
 from pmirl.population.model import Parameterisation, PopulationModel, Priors
 from pmirl.population.pointwise import prepare, subject_objectives
 
@@ -164,7 +164,7 @@ def run_sbc(
         ``ranks`` (quantity label -> ``[replicates]`` rank in ``0..L``), ``L``, ``covered_50`` and
         ``covered_90`` (label -> ``[replicates]`` bool), ``divergences`` per replicate.
     """
-    from numpyro.infer import MCMC, NUTS, init_to_uniform
+    from numpyro.infer import MCMC
 
     settings = settings or SBCSettings()
     par = Parameterisation(model, priors or Priors())
@@ -174,13 +174,7 @@ def run_sbc(
     pm = PopulationModel(par, "hierarchical", data.n_subjects, groups, spec=spec)
     arrays = prepare(model, data)
     mcmc = MCMC(
-        NUTS(
-            pm,
-            target_accept_prob=nuts.target_accept,
-            max_tree_depth=nuts.max_tree_depth,
-            dense_mass=nuts.dense_mass,
-            init_strategy=init_to_uniform(radius=1.0),
-        ),
+        nuts_kernel(pm, nuts),
         num_warmup=nuts.warmup,
         num_samples=nuts.draws,
         num_chains=1,

@@ -155,21 +155,28 @@ def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
 EXTRA_FIELDS = ("diverging", "energy", "num_steps", "adapt_state.step_size", "accept_prob")
 
 
-def _mcmc(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
-    """All chains in one :class:`numpyro.infer.MCMC` (one key split over the chains)."""
-    from numpyro.infer import MCMC, NUTS, init_to_uniform
+def nuts_kernel(pm: PopulationModel, sampler: Sampler, inverse_mass_matrix=None):
+    """NumPyro's NUTS on ``pm`` with the sampler's acceptance target, tree depth and mass
+    matrix (uniform starts within radius 1 where no start is given)."""
+    from numpyro.infer import NUTS, init_to_uniform
 
-    start, mass = _start(pm, stacked, sampler)
-    kernel = NUTS(
+    return NUTS(
         pm,
         target_accept_prob=sampler.target_accept,
         max_tree_depth=sampler.max_tree_depth,
         dense_mass=sampler.dense_mass,
         init_strategy=init_to_uniform(radius=1.0),
-        inverse_mass_matrix=mass,
+        inverse_mass_matrix=inverse_mass_matrix,
     )
+
+
+def _mcmc(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
+    """All chains in one :class:`numpyro.infer.MCMC` (one key split over the chains)."""
+    from numpyro.infer import MCMC
+
+    start, mass = _start(pm, stacked, sampler)
     mcmc = MCMC(
-        kernel,
+        nuts_kernel(pm, sampler, mass),
         num_warmup=sampler.warmup,
         num_samples=sampler.draws,
         num_chains=sampler.chains,
