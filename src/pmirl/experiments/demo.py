@@ -60,7 +60,8 @@ from pmirl.navigation.recovery import (
     recovery_summary,
     truth_by_task,
 )
-from pmirl.navigation.simulate import DEFAULT_ETA, THESIS_PARAMETERS, simulate_study, write_study
+from pmirl.navigation.simulate import DEFAULT_ETA, THESIS_PARAMETERS, write_study
+from pmirl.navigation.synthetic import StudySize, SubjectSpread
 from pmirl.parallel import map_units
 from pmirl.population.demo_fit import demo_lines, demo_posterior
 from pmirl.report import cells, fmt, markdown_table, spawn_seeds, to_jsonable, write_json
@@ -182,17 +183,10 @@ class Config:
 def simulate(settings: dict, out: Path) -> tuple[list, dict, dict]:
     """Simulate, write (both formats) and read back the study; returns ``(trials, truth,
     info)`` with the paths and the round-trip check in ``info``."""
-    jitter = (
-        {}
-        if settings["jitter"]
-        else {"reward_jitter": 0.0, "discount_jitter": 0.0, "eta_jitter": 0.0}
-    )
-    trials, truth = simulate_study(
-        tasks=settings["tasks"] or (1, 2, 3, 4),
-        n_subjects=settings["n_subjects"],
-        n_trials=settings["n_trials"],
-        seed=settings["seed"],
-        subject_options=jitter,
+    size = StudySize(n_subjects=settings["n_subjects"], n_trials=settings["n_trials"])
+    spread = None if settings["jitter"] else SubjectSpread(reward=0.0, discount=0.0, eta=0.0)
+    trials, truth = size.simulate(
+        settings["tasks"] or (1, 2, 3, 4), settings["seed"], spread=spread
     )
     paths = write_study(trials, truth, out / "data")
     table_dir = paths["samples"].parent
