@@ -181,3 +181,47 @@ def test_progress_steps_are_the_same_in_process_and_on_a_cluster():
         done = map_units(_double, units, client=client, advance=advance, steps=units)
     assert done == {"a": 2, "b": 6}
     assert sorted(counted) == [1, 3]  # each unit's steps once it finished
+
+
+def test_map_units_threads_run_the_units_side_by_side_in_this_process():
+    """``threads=2``: both units wait for each other (only possible on two threads), the
+    results and seeds are those of one after another, ``advance()`` once per unit."""
+    barrier = threading.Barrier(2, timeout=30)
+    ticks = []
+
+    def unit(value, seed):
+        barrier.wait()
+        return value, seed, threading.get_ident()
+
+    units = {"a": 1, "b": 2}
+    done = map_units(unit, units, seed=3, threads=2, advance=lambda: ticks.append(1))
+    assert list(done) == ["a", "b"] and ticks == [1, 1]
+    assert [(v, s) for v, s, _ in done.values()] == [(1, unit_seed(3, "a")), (2, unit_seed(3, "b"))]
+    assert len({ident for _, _, ident in done.values()}) == 2
+
+
+def test_map_units_threads_with_steps_let_each_unit_advance_the_bar():
+    barrier = threading.Barrier(2, timeout=30)
+    counted = []
+
+    def unit(value, seed, advance):
+        barrier.wait()
+        advance(value)
+        return value * 2
+
+    units = {"a": 1, "b": 3}
+    done = map_units(unit, units, advance=counted.append, steps=units, threads=2)
+    assert done == {"a": 2, "b": 6}
+    assert sorted(counted) == [1, 3]
+
+
+def test_map_units_runs_one_unit_after_another_by_default():
+    running = []
+
+    def unit(value, seed):
+        running.append(value)
+        assert len(running) == 1, "two units ran at once"
+        running.remove(value)
+        return threading.get_ident()
+
+    assert set(map_units(unit, {"a": 1, "b": 2}).values()) == {threading.get_ident()}

@@ -6,7 +6,8 @@ unit and returns the results in the units' order:
 - on an existing Dask cluster (``scheduler="tcp://host:8786"``, or a ``distributed.Client``);
 - on a local cluster of ``workers`` processes, one thread each (JAX and BLAS use their own
   threads);
-- in this process, without Dask, when none is given (or ``workers=1``): the default.
+- in this process, without Dask, when none is given (or ``workers=1``): the default; one
+  unit after another, or on ``threads`` threads (:func:`pmirl.fitting.pool.thread_map`).
 
 A command or a script chooses the cluster once for everything it runs with :func:`cluster`::
 
@@ -46,6 +47,7 @@ import numpy as np
 from pmirl._threads import single_threaded_blas
 from pmirl.features import Demonstrations
 from pmirl.fitting import FitResult, fit
+from pmirl.fitting.pool import thread_map
 from pmirl.model import ModularModel
 from pmirl.objective import Objective
 
@@ -160,6 +162,7 @@ def map_units(
     workers: int | None = None,
     advance: Callable[..., None] | None = None,
     steps: Mapping[Hashable, int] | None = None,
+    threads: int | None = 1,
 ) -> dict[Hashable, T]:
     """``{key: fn(unit, unit_seed(seed, key))}`` for every unit, in the units' order.
 
@@ -173,11 +176,17 @@ def map_units(
             process).
         advance: a progress callback (``advance(n=1)``): called once per finished unit.
         steps: with ``advance``, the progress steps of each unit (by key): in this process
-            ``fn(unit, seed, advance)`` advances the bar itself; on a cluster, ``advance(n)``
-            with the unit's steps when it finishes.
+            ``fn(unit, seed, advance)`` advances the bar itself (from the unit's thread); on a
+            cluster, ``advance(n)`` with the unit's steps when it finishes.
+        threads: in this process, the units run on this many threads
+            (:func:`pmirl.fitting.pool.thread_map`; None: ``PMIRL_THREADS``, else the cores);
+            1, the default: one after another. Only for units that may share a process
+            (:func:`pmirl.fitting.pool.thread_safe`); on a cluster it is not used. Without
+            ``steps``, ``advance()`` is called from the calling thread as each unit finishes.
 
     With none of ``client``, ``scheduler``, ``workers``: the cluster of the innermost
-    :func:`cluster` block, else this process.
+    :func:`cluster` block, else this process. A caller that runs its units on a cluster
+    inside a :func:`cluster` block and in threads otherwise passes ``threads=None``.
     """
     keys = list(units)
     seeds = [unit_seed(seed, k) for k in keys]
@@ -187,12 +196,12 @@ def map_units(
         if client is None:
             workers = 1
     if client is None and scheduler is None and workers == 1:
-        out = {}
-        for k, s in zip(keys, seeds, strict=True):
-            out[k] = fn(units[k], s, advance) if steps is not None else fn(units[k], s)
-            if steps is None:
-                advance()
-        return out
+        pairs = list(zip(keys, seeds, strict=True))
+        if steps is None:
+            done = thread_map(lambda ks: fn(units[ks[0]], ks[1]), pairs, threads, advance)
+        else:
+            done = thread_map(lambda ks: fn(units[ks[0]], ks[1], advance), pairs, threads)
+        return dict(zip(keys, done, strict=True))
     with dask_client(client, scheduler, workers) as dask:
         futures = dask.map(fn, [units[k] for k in keys], seeds, pure=False)
         key_of = {f.key: k for f, k in zip(futures, keys, strict=True)}

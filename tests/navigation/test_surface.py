@@ -116,3 +116,25 @@ def test_task_surfaces_in_threads_equal_one_after_another(monkeypatch):
         for key in ("ll_profile", "eta_profile", "ll_fixed_eta"):
             assert np.array_equal(two[key], one[key]), key
         assert two["fit"] == one["fit"] and two["concavity"] == one["concavity"]
+
+
+def test_task_surfaces_run_the_tasks_in_threads(monkeypatch):
+    """Outside a cluster block the tasks are :func:`pmirl.parallel.map_units` units on threads:
+    two tasks that wait for each other both finish, each seeded by ``seed``."""
+    import threading
+
+    from pmirl.navigation import surface
+
+    barrier = threading.Barrier(2, timeout=30)
+
+    def both_at_once(unit, seed):
+        barrier.wait()
+        return unit[3]
+
+    monkeypatch.setattr(surface, "_trials_surface", both_at_once)
+    monkeypatch.setenv("PMIRL_THREADS", "2")
+    settings = surface.SurfaceSettings(grid_step=0.1)
+    ticks = []
+    advance = lambda: ticks.append(1)  # noqa: E731
+    done = surface.task_surfaces({2: [], 4: []}, NavigationConfig(), settings, 5, advance)
+    assert done == {2: 5, 4: 5} and ticks == [1, 1]

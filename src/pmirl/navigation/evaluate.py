@@ -60,7 +60,7 @@ from pmirl.navigation.fit import (
     tasks_of,
     without_module,
 )
-from pmirl.parallel import active_client, map_units, no_progress
+from pmirl.parallel import map_units, no_progress
 from pmirl.report import fmt, markdown_table, spawn_seeds, to_jsonable
 from pmirl.report import progress as progress_bar
 from pmirl.softmax import per_decision_log_likelihood, softmax_policy
@@ -484,11 +484,13 @@ def evaluate_study(
         config: how trajectories become decisions (default :class:`NavigationConfig`).
         model: the modular model; default :func:`pmirl.navigation.fit.navigation_model`.
         settings: folds, seeds, optimizers, importance (default :class:`EvalSettings`).
-        progress: show a progress bar (stderr).
+        progress: show a progress bar (stderr), by fit (on a cluster: a task's fits when the
+            task finishes).
         scheduler, workers: run the tasks as Dask work units (:func:`pmirl.parallel.map_units`)
             on the scheduler at this address, or on a local cluster of ``workers`` processes;
             neither: the cluster of an enclosing :func:`pmirl.parallel.cluster` block, else
-            in this process. The results are the same either way.
+            in threads of this process (one after another where a fit may not share it,
+            :func:`pmirl.fitting.pool.thread_safe`). The results are the same either way.
 
     Returns:
         A JSON-ready dict: ``settings``, ``tasks`` (task -> :func:`evaluate_decisions` result
@@ -499,18 +501,19 @@ def evaluate_study(
     settings = settings or EvalSettings()
     tasks = tasks_of(trials, task)
     start = time.perf_counter()
-    results = {}
-    total = settings.n_fits(len(tasks), len(model.modules))
     units = {t: ([tr for tr in trials if tr.task == t], config, model, settings) for t in tasks}
-    if scheduler is not None or workers is not None or active_client() is not None:
-        done = map_units(_evaluate_task, units, scheduler=scheduler, workers=workers)
-        results = {str(t): result for t, result in done.items()}
-    else:
-        with progress_bar(total, "evaluating", enabled=progress) as advance:
-            done = thread_map(
-                lambda unit: _evaluate_task(unit, 0, advance), units.values(), _threads(settings)
-            )
-        results = {str(t): result for t, result in zip(units, done, strict=True)}
+    steps = dict.fromkeys(units, settings.n_fits(1, len(model.modules)))
+    with progress_bar(sum(steps.values()), "evaluating", enabled=progress) as advance:
+        done = map_units(
+            _evaluate_task,
+            units,
+            scheduler=scheduler,
+            workers=workers,
+            advance=advance,
+            steps=steps,
+            threads=_threads(settings),
+        )
+    results = {str(t): result for t, result in done.items()}
     out = {
         "settings": {
             **settings.to_dict(),

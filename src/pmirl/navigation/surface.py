@@ -404,8 +404,8 @@ def task_surfaces(
 ) -> dict[int, dict]:
     """:func:`task_surface` of each task's trials (with ``n_trials`` and the
     ``decisions_report``), each task a work unit: on the cluster of an enclosing
-    :func:`pmirl.parallel.cluster` block (:func:`pmirl.parallel.map_units`), else in threads of
-    this process (:func:`pmirl.fitting.pool.thread_map`: the fits and the grid's large NumPy
+    :func:`pmirl.parallel.cluster` block, else in threads of this process
+    (:func:`pmirl.parallel.map_units` with ``threads``: the fits and the grid's large NumPy
     and XLA operations run without Python's lock; every task is seeded by ``seed`` alone, so
     the results are the same in any number of threads).
 
@@ -416,14 +416,9 @@ def task_surfaces(
         seed: the seed of every task's fit and checks.
         advance: called once per finished task.
     """
-    from pmirl.fitting.pool import thread_map, thread_safe
-    from pmirl.parallel import active_client, map_units
+    from pmirl.fitting.pool import thread_safe
+    from pmirl.parallel import map_units
 
     units = {task: (trials, navigation, settings, seed) for task, trials in by_task.items()}
-    if active_client() is not None:
-        return map_units(_trials_surface, units, advance=advance)
     threads = None if thread_safe(settings.method) else 1
-    done = thread_map(
-        lambda unit: _trials_surface(unit, seed), list(units.values()), threads, advance
-    )
-    return dict(zip(units, done, strict=True))
+    return map_units(_trials_surface, units, advance=advance, threads=threads)
