@@ -142,3 +142,19 @@ def test_scenes_with_the_same_width_but_other_modules_walk_together():
         _same(
             trial, walk(job.scene, reflex, config, seed=job.seed, max_steps=80, sampling="greedy")
         )
+
+
+def test_lockstep_and_the_walk_features_do_not_import_simulate():
+    """simulate imports lockstep (its walks run there), so lockstep, and the walk features it
+    is built on, import nothing from simulate: no import cycle, not even a function-local one."""
+    import ast
+    import inspect
+
+    from pmirl.navigation import lockstep, walk_features
+
+    for module in (lockstep, walk_features):
+        tree = ast.parse(inspect.getsource(module))
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert "pmirl.navigation.simulate" not in imported, module.__name__
+        assert "pmirl.navigation.lockstep" not in imported or module is not walk_features

@@ -27,17 +27,61 @@ from typing import Any
 import numpy as np
 
 from pmirl.data.trial import Trial
+from pmirl.navigation.actions import heading_of
 from pmirl.navigation.agents import Agent
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.env import STEP_LENGTH_M, NavigationEnv
 from pmirl.navigation.scenes import Scene
-from pmirl.navigation.simulate import (
-    SAMPLING,
-    WalkFeatures,
-    _check_config,
-    _walk_trial,
-    decisions_of,
-)
+from pmirl.navigation.walk_features import WalkFeatures, check_walk_config, decisions_of
+
+SAMPLING = ("softmax", "greedy")
+"""How a walker picks its action: sampling its softmax policy, or its greedy action."""
+
+
+def recorded_heading(position: np.ndarray, start_heading_deg: float) -> np.ndarray:
+    """The file's heading: direction of the step from sample ``t - 2`` to ``t - 1``.
+
+    Samples 0 and 1 (no such step) and samples after a zero-length step keep the start heading
+    or the previous value.
+    """
+    position = np.asarray(position, dtype=np.float64).reshape(-1, 2)
+    heading = np.full(position.shape[0], float(np.mod(start_heading_deg, 360.0)))
+    for t in range(2, position.shape[0]):
+        step = position[t - 1] - position[t - 2]
+        heading[t] = float(heading_of(step)) if np.any(step) else heading[t - 1]
+    return heading
+
+
+def _walk_trial(env, scene, labels, actions, counts: dict, step_length: float) -> Trial:
+    """The finished walk as a :class:`Trial` (see :func:`pmirl.navigation.simulate.walk`)."""
+    subject, trial, task = labels
+    position = env.positions
+    return Trial(
+        subject=subject,
+        trial=trial,
+        task=task,
+        t=np.arange(position.shape[0]),
+        position=position,
+        heading_deg=recorded_heading(position, scene.start_heading_deg),
+        targets=scene.targets,
+        target_removed_at=env.target_removed_at.copy(),
+        obstacles=scene.obstacles,
+        obstacle_removed_at=env.obstacle_removed_at.copy(),
+        path=scene.path,
+        end=scene.end,
+        source=f"simulated (subject {subject}, trial {trial}, task {task})",
+        meta={
+            "format": "simulated",
+            "reached_end": counts["reached_end"],
+            "n_steps": len(actions),
+            "actions": np.asarray(actions, dtype=np.int64),
+            "targets_collected": int((env.target_removed_at >= 0).sum()),
+            "obstacles_hit": int((env.obstacle_removed_at >= 0).sum()),
+            "return": counts["return"],
+            "steps_clamped_at_wall": int(counts["clamped"]),
+            "step_length": float(step_length),
+        },
+    )
 
 
 @dataclass(frozen=True)
@@ -165,7 +209,7 @@ def walk_many(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -
             action set is the walkers'.
     """
     config = config or NavigationConfig()
-    _check_config(config)
+    check_walk_config(config)
     results: list[Trial | None] = [None] * len(jobs)
     queues = _queues(jobs)
     active = {q: _Walker(jobs[queue[0]], config) for q, queue in enumerate(queues)}

@@ -4,9 +4,12 @@
 :class:`pmirl.navigation.env.NavigationEnv` and records the walk as a
 :class:`pmirl.data.trial.Trial`, so that every reader, writer, fit and figure works on it
 unchanged. At every step the agent sees exactly the features the fit computes for that sample
-(:class:`WalkFeatures` builds them incrementally; :func:`state_features` is the slow reference
-through :func:`pmirl.navigation.decisions.trial_decisions`, and the tests check that the two and
-the fit agree), and picks its action greedily or by sampling its softmax policy (eq. 2.3).
+(:class:`pmirl.navigation.walk_features.WalkFeatures` builds them incrementally;
+:func:`state_features` is the slow reference through
+:func:`pmirl.navigation.decisions.trial_decisions`, and the tests check that the two and the
+fit agree), and picks its action greedily or by sampling its softmax policy (eq. 2.3). The
+walks themselves run in :mod:`pmirl.navigation.lockstep` (:func:`walk` is one job of
+:func:`pmirl.navigation.lockstep.walk_many`).
 
 The simulated walker takes constant steps of ``step_length`` (default 0.19 m, the real data's
 median), so the fit's ``step_length="median"`` gives its action outcomes exactly. A step into
@@ -29,7 +32,6 @@ start heading.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -41,28 +43,25 @@ import numpy as np
 
 from pmirl.data.selection import DataSelection
 from pmirl.data.trial import Trial
-from pmirl.features import Demonstrations, Features
+from pmirl.features import Features
 from pmirl.model import ModularModel
 from pmirl.modules import Module
-from pmirl.navigation.actions import heading_of, heading_vector
+from pmirl.navigation.actions import heading_vector
 from pmirl.navigation.agents import Agent, ModularAgent
 from pmirl.navigation.decisions import (
     NavigationConfig,
-    NavigationDecisions,
-    _advance,
-    _resample,
-    path_arc_length,
-    path_points,
-    track_path_progress,
     trial_decisions,
 )
 from pmirl.navigation.env import STEP_LENGTH_M
+from pmirl.navigation.lockstep import SAMPLING, WalkJob, walk_many
 from pmirl.navigation.scenes import Scene, generate_scene, scene_from_trial
+from pmirl.navigation.walk_features import (  # noqa: F401 - also importable from here
+    WalkFeatures,
+    check_walk_config,
+    decisions_of,
+)
 from pmirl.thesis import FIGURE_4_4 as THESIS_PARAMETERS
 from pmirl.thesis import MODULE_NAMES
-
-SAMPLING = ("softmax", "greedy")
-
 
 DEFAULT_ETA: dict[int, float] = {1: 120.0, 2: 50.0, 3: 50.0, 4: 60.0}
 """Confidence per task on the normalised-reward scale, tuned so that the synthetic agent's
@@ -84,15 +83,6 @@ def synthetic_model(eta_max: float = 1000.0) -> ModularModel:
 
 
 # ----- features of one state ------------------------------------------------------------------
-
-
-def _check_config(config: NavigationConfig) -> None:
-    if config.heading != "displacement":
-        raise ValueError(
-            "walk simulates the 'displacement' heading (the direction of the last step); "
-            f"config.heading={config.heading!r} would give the agent a one-step-older heading "
-            "than the one it turns from"
-        )
 
 
 def _with_steps(history, step_length: float, start_heading_deg, min_step_m: float):
@@ -147,7 +137,7 @@ def state_features(
         config: the navigation settings (default :class:`NavigationConfig`).
     """
     config = config or NavigationConfig()
-    _check_config(config)
+    check_walk_config(config)
     history = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
     if history.shape[0] == 0:
         raise ValueError("state_features needs at least one position")
@@ -186,256 +176,7 @@ def state_features(
     return decisions.features.subset(row)
 
 
-@dataclass(frozen=True)
-class WalkState:
-    """One walk's latest sample (:meth:`WalkFeatures.state`): sample index ``t``, position
-    ``[2]``, heading, step length, the feature columns' object positions ``[K, 2]``, presence
-    ``[K]`` and module ``[K]``, and the navigation settings."""
-
-    t: int
-    position: np.ndarray
-    heading_deg: float
-    step_length: float
-    objects: np.ndarray
-    present: np.ndarray
-    module_of: np.ndarray
-    config: NavigationConfig
-
-
-def decisions_of(states: Sequence[WalkState]) -> NavigationDecisions:
-    """The states of several walks (one config, the same columns) as one
-    :class:`NavigationDecisions`, one decision per walk, in order (what the agents see).
-
-    The features are the fit's: the distance from each action's outcome to each present object
-    (0 where absent); ``current_distance`` is the distance from the current position, as the
-    fit computes it (the Reflex agent's input); the action (unknown yet) is recorded as 0.
-    Every number is computed element by element, so a walk's row is the same whichever walks
-    share the batch.
-    """
-    config = states[0].config
-    if any(not np.array_equal(s.module_of, states[0].module_of) for s in states[1:]):
-        raise ValueError("decisions_of: the walks' feature columns belong to other modules")
-    p = np.stack([s.position for s in states])
-    heading = np.array([s.heading_deg for s in states])
-    step = np.array([s.step_length for s in states])
-    objects = np.stack([s.objects for s in states])
-    present = np.stack([s.present for s in states])
-    outcomes = config.actions.outcomes(p, heading, step)
-    gap = outcomes[:, :, None, :] - objects[:, None, :, :]
-    distance = np.where(present[:, None, :], np.hypot(gap[..., 0], gap[..., 1]), 0.0)
-    here = objects - p[:, None, :]
-    current = np.where(present, np.hypot(here[..., 0], here[..., 1]), 0.0)
-    features = Features(distance, present, states[0].module_of, config.module_names)
-    n = len(states)
-    return NavigationDecisions(
-        demos=Demonstrations(features, np.zeros(n, dtype=np.int64)),
-        position=p,
-        heading_deg=heading,
-        observed_turn_deg=np.zeros(n),
-        step_length=step,
-        observed_step_m=step.copy(),
-        current_distance=current,
-        path_point=objects[:, -1].copy(),
-        sample=np.array([s.t for s in states], dtype=np.int64),
-        angles_deg=config.actions.angles_deg,
-    )
-
-
-class WalkFeatures:
-    """The fit's features of a walk's latest sample, computed incrementally as the walk goes.
-
-    Equal to :func:`state_features` (and so to :func:`pmirl.navigation.decisions.trial_decisions`
-    on the finished walk) at every sample with a previous step, in ``O(1)`` per sample instead
-    of re-reading the whole walk: the progress along the path is tracked with the same
-    causal filter as :func:`pmirl.navigation.decisions.track_path_progress`, one sample at a
-    time. The tests compare the two on whole walks.
-
-    Args:
-        scene: the scene walked.
-        config: the navigation settings (the fit's; ``heading="displacement"``).
-        step_length: metres per step of the walk (used for the action outcomes when
-            ``config.step_length`` is ``"median"`` or ``"observed"``).
-    """
-
-    def __init__(self, scene: Scene, config: NavigationConfig, step_length: float) -> None:
-        _check_config(config)
-        self.scene = scene
-        self.config = config
-        self.step_length = (
-            float(config.step_length)
-            if not isinstance(config.step_length, str)
-            else float(step_length)
-        )
-        self._positions: list[np.ndarray] = []
-        self.progress = 0.0
-        self._tracking = config.path_object in ("next_waypoint", "lookahead")
-        self._grid = None
-        self._arc = path_arc_length(scene.path)
-        self._module_of: np.ndarray | None = None  # the columns' modules (the same every step)
-        if self._tracking and self._arc[-1] > 0:
-            resolution = inspect.signature(track_path_progress).parameters["resolution_m"].default
-            points, arc = _resample(scene.path, resolution)
-            spacing = arc[1] - arc[0]
-            self._grid = (points, arc)
-            self._free = int(np.floor(config.progress_free_advance_m / spacing + 1e-9))
-            self._slope = config.progress_jump_penalty * spacing
-            self._cost = np.full(arc.size, np.inf)
-            self._cost[0] = 0.0
-
-    def append(self, position) -> None:
-        """Add the walk's next sample."""
-        p = np.asarray(position, dtype=np.float64).reshape(2).copy()
-        self._positions.append(p)
-        if self._grid is not None:
-            points, arc = self._grid
-            cost = _advance(self._cost, self._free, self._slope) + np.hypot(*(points - p).T)
-            best = int(cost.argmin())
-            self._cost = cost - cost[best]
-            self.progress = float(arc[best])
-
-    def features(
-        self, heading_deg: float, target_removed_at=None, obstacle_removed_at=None
-    ) -> Features:
-        """Features ``[1, A, K]`` of the latest sample.
-
-        Args:
-            heading_deg: the heading to use when the latest sample has no previous step of at
-                least ``config.min_step_m`` (the first sample, or a walker stopped by a wall;
-                the fit drops such decisions). Otherwise the heading is the direction of the
-                last step, as in the fit.
-            target_removed_at / obstacle_removed_at: sample at which each object was taken,
-                -1 if still there (None: all there).
-        """
-        return self.decisions(heading_deg, target_removed_at, obstacle_removed_at).features
-
-    def decisions(
-        self, heading_deg: float, target_removed_at=None, obstacle_removed_at=None
-    ) -> NavigationDecisions:
-        """The latest sample as one :class:`NavigationDecisions` (what an agent sees).
-
-        Its features are :meth:`features`; ``current_distance`` is the distance from the
-        current position to each object, as the fit computes it (the Reflex agent's input);
-        the action (unknown yet) is recorded as 0. Arguments as :meth:`features`.
-        """
-        return decisions_of([self.state(heading_deg, target_removed_at, obstacle_removed_at)])
-
-    def state(
-        self, heading_deg: float, target_removed_at=None, obstacle_removed_at=None
-    ) -> WalkState:
-        """The latest sample's geometry (what :meth:`decisions` is made of; arguments as
-        :meth:`features`): many walks' states become one batch with :func:`decisions_of`."""
-        if not self._positions:
-            raise ValueError("append a position before asking for features")
-        t = len(self._positions) - 1
-        p = self._positions[-1]
-        heading = self._heading(float(heading_deg))
-        objects, present, module_of = self._objects(t, p, target_removed_at, obstacle_removed_at)
-        return WalkState(t, p, heading, self.step_length, objects, present, module_of, self.config)
-
-    def _heading(self, fallback: float) -> float:
-        """The direction of the last step, or ``fallback`` without a long enough step."""
-        if len(self._positions) >= 2:
-            step = self._positions[-1] - self._positions[-2]
-            if np.hypot(*step) >= self.config.min_step_m:
-                return float(heading_of(step))
-        return fallback
-
-    def _objects(self, t: int, p: np.ndarray, target_removed_at, obstacle_removed_at):
-        """Positions ``[K, 2]``, presence ``[K]`` and module ``[K]`` of the feature columns."""
-        config, scene = self.config, self.scene
-        columns = []
-        for objects, removed in (
-            (scene.targets, target_removed_at),
-            (scene.obstacles, obstacle_removed_at),
-        ):
-            removed = np.full(len(objects), -1) if removed is None else np.asarray(removed)
-            columns.append(_nearest(objects, removed, t, p, config.k_nearest))
-        if config.path_object == "nearest_waypoint":
-            point = path_points(scene.path, p[None], config.path_object)
-        else:
-            point = path_points(
-                scene.path,
-                p[None],
-                config.path_object,
-                config.lookahead_m,
-                np.array([self.progress]),
-                self._arc,
-            )
-        columns.append((point, np.ones(1, bool)))
-        objects = np.concatenate([c[0] for c in columns], axis=0)
-        present = np.concatenate([c[1] for c in columns])
-        if self._module_of is None or self._module_of.size != present.size:
-            module_of = np.concatenate([np.full(c[1].size, m) for m, c in enumerate(columns)])
-            self._module_of = module_of.astype(np.int64)
-        return objects, present, self._module_of
-
-
-def _nearest(objects: np.ndarray, removed: np.ndarray, t: int, p: np.ndarray, k: int | None):
-    """The ``k`` present objects nearest to ``p`` at sample ``t`` (all, in order, if None),
-    padded as absent: positions ``[k, 2]`` and presence ``[k]`` (as the fit chooses them)."""
-    present = (removed < 0) | (removed > t)
-    if objects.shape[0] == 0:  # k absent columns (none when k is None), as in the fit
-        n = 0 if k is None else k
-        return np.zeros((n, 2)), np.zeros(n, bool)
-    if k is None:
-        return objects, present
-    current = np.hypot(*(objects - p).T)
-    order = np.argsort(np.where(present, current, np.inf), kind="stable")[:k]
-    chosen, chosen_present = objects[order], present[order]
-    if order.size < k:
-        pad = k - order.size
-        chosen = np.vstack([chosen, np.zeros((pad, 2))])
-        chosen_present = np.concatenate([chosen_present, np.zeros(pad, bool)])
-    return chosen, chosen_present
-
-
 # ----- walking --------------------------------------------------------------------------------
-
-
-def recorded_heading(position: np.ndarray, start_heading_deg: float) -> np.ndarray:
-    """The file's heading: direction of the step from sample ``t - 2`` to ``t - 1``.
-
-    Samples 0 and 1 (no such step) and samples after a zero-length step keep the start heading
-    or the previous value.
-    """
-    position = np.asarray(position, dtype=np.float64).reshape(-1, 2)
-    heading = np.full(position.shape[0], float(np.mod(start_heading_deg, 360.0)))
-    for t in range(2, position.shape[0]):
-        step = position[t - 1] - position[t - 2]
-        heading[t] = float(heading_of(step)) if np.any(step) else heading[t - 1]
-    return heading
-
-
-def _walk_trial(env, scene, labels, actions, counts: dict, step_length: float) -> Trial:
-    """The finished walk as a :class:`Trial` (see :func:`walk`)."""
-    subject, trial, task = labels
-    position = env.positions
-    return Trial(
-        subject=subject,
-        trial=trial,
-        task=task,
-        t=np.arange(position.shape[0]),
-        position=position,
-        heading_deg=recorded_heading(position, scene.start_heading_deg),
-        targets=scene.targets,
-        target_removed_at=env.target_removed_at.copy(),
-        obstacles=scene.obstacles,
-        obstacle_removed_at=env.obstacle_removed_at.copy(),
-        path=scene.path,
-        end=scene.end,
-        source=f"simulated (subject {subject}, trial {trial}, task {task})",
-        meta={
-            "format": "simulated",
-            "reached_end": counts["reached_end"],
-            "n_steps": len(actions),
-            "actions": np.asarray(actions, dtype=np.int64),
-            "targets_collected": int((env.target_removed_at >= 0).sum()),
-            "obstacles_hit": int((env.obstacle_removed_at >= 0).sum()),
-            "return": counts["return"],
-            "steps_clamped_at_wall": int(counts["clamped"]),
-            "step_length": float(step_length),
-        },
-    )
 
 
 def walk(
@@ -453,8 +194,9 @@ def walk(
 ) -> Trial:
     """Walk ``agent`` through ``scene`` from its start until the end point or ``max_steps``.
 
-    At each sample the agent gets its state as the fit sees it (:meth:`WalkFeatures.decisions`,
-    a :class:`NavigationDecisions` with one decision) and picks an action: ``"softmax"``
+    At each sample the agent gets its state as the fit sees it
+    (:meth:`pmirl.navigation.walk_features.WalkFeatures.decisions`, a
+    :class:`NavigationDecisions` with one decision) and picks an action: ``"softmax"``
     samples its ``policy`` with ``seed``, ``"greedy"`` takes the argmax of its ``q_values``
     (lowest index on ties).
 
@@ -477,8 +219,6 @@ def walk(
         collected or hit (``removed_at``, -1 never), the path and its end point.
         ``meta`` holds ``format="simulated"``, whether the end was reached, and the counts.
     """
-    from pmirl.navigation.lockstep import WalkJob, walk_many
-
     job = WalkJob(
         scene, agent, seed, max_steps, sampling, step_length, subject, trial, task, env_options
     )
@@ -685,8 +425,6 @@ def agent_walk_jobs(
         max_steps_factor: the step limit relative to the human's steps.
         label: the walks' ``subject`` label prefix.
     """
-    from pmirl.navigation.lockstep import WalkJob
-
     scene = scene_from_trial(human)
     step = median_step(human, navigation.min_step_m)
     max_steps = max(10, int(math.ceil(max_steps_factor * (human.n_samples - 1))))
@@ -710,8 +448,6 @@ def agent_walks(human: Trial, agent, navigation: NavigationConfig, *args, **kwar
     """Walks of ``agent`` through a human trial's scene, one per seed: the walks of
     :func:`agent_walk_jobs` (the same arguments: ``sampling``, ``seeds``,
     ``max_steps_factor``, ``label``), in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
-    from pmirl.navigation.lockstep import walk_many
-
     return walk_many(agent_walk_jobs(human, agent, navigation, *args, **kwargs), navigation)
 
 
@@ -923,8 +659,6 @@ def _subject_jobs(
     """One subject's walks (:class:`pmirl.navigation.lockstep.WalkJob`), numbered 1, 2, ...
     in task order, each in a new scene; they share the subject's ``walk_rng`` (consumed one
     walk after another)."""
-    from pmirl.navigation.lockstep import WalkJob
-
     out = []
     for task in tasks:
         agent = subject.agent(task)
@@ -1002,7 +736,7 @@ def simulate_study(
     if n_trials < 1:
         raise ValueError(f"n_trials must be >= 1, got {n_trials}")
     config = config or NavigationConfig()
-    _check_config(config)
+    check_walk_config(config)
     subject_seq, scene_seq, walk_seq = np.random.SeedSequence(seed).spawn(3)
     if subjects is None:
         subjects = _draw_subjects(n_subjects, subject_seq, task_list, subject_options or {})
@@ -1017,8 +751,6 @@ def simulate_study(
         jobs += _subject_jobs(
             subject, task_list, n_trials, scene_rng, walk_rng, walk_options, scene_options
         )
-    from pmirl.navigation.lockstep import walk_many
-
     trials: list[Trial] = walk_many(jobs, config)  # the subjects in lockstep
     outcomes = [
         {
