@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -160,3 +162,19 @@ def test_reset_with_scene_option_and_errors():
         NavigationEnv(step_length=0.0)
     with pytest.raises(RuntimeError, match="reset"):
         NavigationEnv(scene).step(0)
+
+
+@pytest.mark.parametrize("action", [-1, 7, 99, np.int64(7), np.int64(-1), 2.5, "3", None])
+def test_advance_refuses_an_action_outside_the_space_and_takes_no_step(action):
+    """Python ints take the fast path, the rest ``action_space.contains``: both refuse an
+    action that is not an index of the action set, naming it and the space, before moving."""
+    env = NavigationEnv(action_set=ActionSet(7, 30.0))
+    env.reset(seed=0, options={"scene": generate_scene(1)})
+    start = env.positions.copy()
+    message = rf"action {re.escape(repr(action))} is not in Discrete\(7\)"
+    with pytest.raises(ValueError, match=message):
+        env.advance(action)
+    np.testing.assert_array_equal(env.positions, start)
+    for valid in (0, 6, np.int64(3)):
+        env.advance(valid)
+    assert env.positions.shape[0] == start.shape[0] + 3

@@ -233,6 +233,20 @@ class NavigationEnv(gym.Env):
         reward, terminated, truncated, info = self.advance(action)
         return self._observation(), reward, terminated, truncated, info
 
+    def _action_index(self, action) -> int:
+        """``action`` as an index of the action set; a ValueError naming it if it is not one.
+
+        A Python ``int`` (what the walkers pass) is checked against the range directly:
+        ``action_space.contains`` converts it to a NumPy integer first, a cost per step.
+        """
+        if type(action) is int:
+            valid = 0 <= action < self.action_space.n
+        else:
+            valid = bool(self.action_space.contains(action))
+        if not valid:
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        return int(action)
+
     def advance(self, action) -> tuple[float, bool, bool, dict]:
         """:meth:`step` without the observation: ``(reward, terminated, truncated, info)``.
 
@@ -243,13 +257,10 @@ class NavigationEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._done:
             raise RuntimeError("the episode is over: call reset()")
-        if not (type(action) is int and 0 <= action < self.action_space.n) and (
-            not self.action_space.contains(action)
-        ):
-            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        index = self._action_index(action)
         scene = self.scene
         start = self._positions[-1]
-        heading = self.heading_deg + float(self.action_set.angles_deg[int(action)])
+        heading = self.heading_deg + float(self.action_set.angles_deg[index])
         wanted = start + self.step_length * heading_vector(heading)
         half = np.asarray(self.room) / 2
         point = np.clip(wanted, -half, half)
