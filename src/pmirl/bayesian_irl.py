@@ -222,17 +222,24 @@ class _WarmSolver:
         raise RuntimeError("policy iteration did not converge in 10000 iterations")
 
 
-def _check_walk(n_steps, burn_in, thinning, alpha, prior_scale) -> None:
+def check_walk(settings: PolicyWalkSettings, prefix: str = "") -> None:
+    """Refuse sampler settings that cannot run: a ValueError naming the field (``prefix``
+    before each name, e.g. ``"birl_walk."`` for settings nested in a configuration)."""
+    n_steps, burn_in, thinning = settings.n_steps, settings.burn_in, settings.thinning
+    alpha, prior_scale = settings.alpha, settings.prior_scale
     if n_steps < 1 or burn_in < 0 or thinning < 1:
         raise ValueError(
-            f"need n_steps >= 1, burn_in >= 0, thinning >= 1; got {n_steps}, {burn_in}, {thinning}"
+            f"need {prefix}n_steps >= 1, {prefix}burn_in >= 0, {prefix}thinning >= 1; got "
+            f"{n_steps}, {burn_in}, {thinning}"
         )
     if burn_in >= n_steps:
-        raise ValueError(f"burn_in={burn_in} leaves no samples from n_steps={n_steps}")
+        raise ValueError(
+            f"{prefix}burn_in={burn_in} leaves no samples from {prefix}n_steps={n_steps}"
+        )
     if not (alpha >= 0 and np.isfinite(alpha)):
-        raise ValueError(f"alpha must be finite and non-negative, got {alpha}")
+        raise ValueError(f"{prefix}alpha must be finite and non-negative, got {alpha}")
     if prior_scale is not None and not prior_scale > 0:
-        raise ValueError(f"prior_scale must be positive or None, got {prior_scale}")
+        raise ValueError(f"{prefix}prior_scale must be positive or None, got {prior_scale}")
 
 
 def action_counts(states, actions, n_states: int, n_actions: int) -> np.ndarray:
@@ -354,7 +361,7 @@ def policy_walk(
     elif options:
         raise TypeError(f"policy_walk: give settings or {sorted(options)}, not both")
     n_steps, burn_in, r_max = settings.n_steps, settings.burn_in, settings.r_max
-    _check_walk(n_steps, burn_in, settings.thinning, settings.alpha, settings.prior_scale)
+    check_walk(settings)
     levels = reward_grid(r_max, settings.delta)
     states, actions = check_samples(states, actions, mdp.n_states, mdp.n_actions)
     log_posterior = _log_posterior(mdp, states, actions, settings.alpha, settings.prior_scale)

@@ -218,3 +218,23 @@ def test_state_values_match_loop():
         assert v[row, col] == pytest.approx(0.9**d1 - 0.5 * 0.7**d2)
     vs = state_values(layout, [1.0, -0.5], [0.9, 0.7], objects="sum")
     assert vs[0, 0] == pytest.approx(1 + 0.9**8 - 0.5 * 0.7**4)
+
+
+@pytest.mark.parametrize(
+    ("walk", "match"),
+    [
+        (dict(n_steps=100, burn_in=100), r"GridLearning: birl_walk\.burn_in=100 leaves no samples"),
+        (dict(n_steps=100, burn_in=10, thinning=0), r"birl_walk\.thinning >= 1"),
+        (dict(alpha=-1.0), r"GridLearning: birl_walk\.alpha must be finite"),
+    ],
+)
+def test_grid_learning_checks_its_walk_with_the_samplers_check(walk, match):
+    """GridLearning refuses the walk settings policy_walk would refuse, at construction, with
+    the field's full name (the check is bayesian_irl.check_walk's)."""
+    from pmirl.bayesian_irl import PolicyWalkSettings, check_walk
+    from pmirl.gridworld.learners import GridLearning
+
+    with pytest.raises(ValueError, match=match):
+        GridLearning(birl_walk=walk)
+    with pytest.raises(ValueError, match=match.split("birl_walk\\.")[-1]):
+        check_walk(PolicyWalkSettings(**walk))

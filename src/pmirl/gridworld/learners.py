@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from pmirl._checks import check_choice
-from pmirl.bayesian_irl import BayesianIRL, PolicyWalkSettings
+from pmirl.bayesian_irl import BayesianIRL, PolicyWalkSettings, check_walk
 from pmirl.features import Demonstrations
 from pmirl.fitting import fit
 from pmirl.gridworld.layout import EXPERT_POLICIES, GridLayout, grid_features, random_layout
@@ -111,12 +111,10 @@ class GridLearning:
             )
         if isinstance(self.birl_walk, dict):
             self.birl_walk = PolicyWalkSettings(**self.birl_walk)
-        walk = self.birl_walk
-        if not 0 <= walk.burn_in < walk.n_steps:
-            raise ValueError(
-                f"{self._name}: need 0 <= birl_walk.burn_in < birl_walk.n_steps, got "
-                f"{walk.burn_in}, {walk.n_steps}"
-            )
+        try:
+            check_walk(self.birl_walk, "birl_walk.")
+        except ValueError as err:
+            raise ValueError(f"{self._name}: {err}") from None
 
     @property
     def _name(self) -> str:
