@@ -15,8 +15,9 @@ from pmirl.navigation.scenes import (
     Scene,
     catmull_rom,
     choose_scene,
-    distance_to_polyline,
+    distance_to_segments,
     generate_scene,
+    polyline_segments,
     resample_polyline,
     same_scene,
     scene_from_trial,
@@ -24,6 +25,12 @@ from pmirl.navigation.scenes import (
 )
 
 REAL_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "vr-walking"
+
+
+def distance_to_polyline(points, polyline) -> np.ndarray:
+    """Distance from each point to the polyline, as the environment computes it (its
+    segments prepared once by ``polyline_segments``)."""
+    return distance_to_segments(points, polyline_segments(polyline))
 
 
 def _slow_distance(point, line) -> float:

@@ -138,11 +138,6 @@ class Scene:
         return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
 
 
-def distance_to_polyline(points, polyline) -> np.ndarray:
-    """Distance ``[n]`` from each point ``[n, 2]`` to the polyline ``[P, 2]`` (its segments)."""
-    return distance_to_segments(points, polyline_segments(polyline))
-
-
 def polyline_segments(polyline) -> tuple[np.ndarray, ...]:
     """A polyline ``[P, 2]`` prepared for :func:`distance_to_segments`: its points, and the
     segments' starts ``[S, 2]``, vectors ``[S, 2]`` and squared lengths ``[S]`` (computed once
@@ -155,7 +150,8 @@ def polyline_segments(polyline) -> tuple[np.ndarray, ...]:
 
 
 def distance_to_segments(points, segments: tuple[np.ndarray, ...]) -> np.ndarray:
-    """:func:`distance_to_polyline` of a polyline prepared by :func:`polyline_segments`."""
+    """Distance ``[n]`` from each point ``[n, 2]`` to a polyline (its nearest segment),
+    prepared by :func:`polyline_segments`."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if len(segments) == 1:
         return np.linalg.norm(points - segments[0][0], axis=1)
