@@ -88,7 +88,8 @@ def test_on_a_dask_cluster_every_job_is_a_work_unit_with_the_same_records(tmp_pa
     here = run(config, tmp_path / "here", progress=False)
     with on_local_cluster() as client, distributed.get_task_stream(client) as stream:
         there = run(config, tmp_path / "there", progress=False)
-    assert len(stream.data) == 2 * 2 + 1  # layouts x settings, one equivalent set
+    # a batch per setting, one equivalent set, then a record per layout and setting
+    assert len(stream.data) == 2 + 1 + 2 * 2
 
     def same(result):
         fits = untimed(to_jsonable(result["tasks"]))
@@ -99,6 +100,21 @@ def test_on_a_dask_cluster_every_job_is_a_work_unit_with_the_same_records(tmp_pa
         return fits, to_jsonable(result["rows"])
 
     assert same(there) == same(here)
+
+
+def test_batched_fits_agree_with_pycmas_one_at_a_time(tmp_path):
+    """The default (each setting's fits at once, compiled) against pycma fit by fit."""
+    config = Config(
+        size=6, n_objects=2, n_layouts=3, tasks=(THESIS_TASKS[0],), intervals=None,
+        equivalence_grid=0,
+    )  # fmt: skip
+    assert config.fits_batched and not Config(restarts=1).fits_batched
+    batched = run(config, tmp_path / "batched", progress=False)["tasks"]["task1"]
+    serial = run(Config(**{**config.__dict__, "batched": False}), tmp_path / "serial", False)
+    for setting in config.settings:
+        for a, b in zip(batched[setting], serial["tasks"]["task1"][setting], strict=True):
+            assert a["ll_fit"] == pytest.approx(b["ll_fit"], abs=1e-4)
+            assert a["message"].split()[0] == b["message"].split("=")[0]  # the same stop test
 
 
 def test_config_rejects_bad_input():

@@ -261,6 +261,14 @@ for _experiment in (
             ),
             Option("layouts", int, "Random layouts per task.", 10, field="n_layouts"),
             _METHOD,
+            Option(
+                "one_at_a_time",
+                bool,
+                "CMA-ES with pycma one fit at a time (default: each setting's fits at once, "
+                "compiled).",
+                False,
+                fields=lambda v: {"batched": not v},
+            ),
         ),
     ),
     Experiment(

@@ -56,7 +56,9 @@ from scipy.optimize import minimize_scalar
 
 from pmirl import report as _common
 from pmirl.experiments.registry import ExperimentResult
-from pmirl.fitting import METHODS, fit
+from pmirl.fitting import METHODS, FitResult, fit
+from pmirl.fitting.batched import batch_objectives
+from pmirl.fitting.batched_cmaes import fit_cmaes_batched
 from pmirl.fitting.intervals import profile_intervals
 from pmirl.fitting.pool import thread_map, thread_safe
 from pmirl.gridworld.equivalence import policy_equivalent_set
@@ -119,6 +121,9 @@ class Config:
             likelihood reaches the truth's on every task and layout); with ``"sum"`` one
             Task 2 layout in ten stalls in a local optimum (agreement 0.935) unless
             ``restarts=2`` (then agreement 1 everywhere, about 3x the fitting time).
+        batched: with ``method="cmaes"`` and no restarts, fit every setting's layouts at once
+            with the compiled CMA-ES (:func:`pmirl.fitting.batched_cmaes.fit_cmaes_batched`,
+            default); False: pycma one fit at a time.
         eta_max: bound on eta in the ``eta-estimated`` setting.
         settings: which of :data:`SETTINGS` to run.
         intervals: ``"profile"`` or None.
@@ -139,6 +144,7 @@ class Config:
     seed: int = 0
     method: str = "cmaes"
     restarts: int = 0
+    batched: bool = True
     eta_max: float = 1000.0
     settings: tuple[str, ...] = SETTINGS
     intervals: str | None = "profile"
@@ -179,6 +185,11 @@ class Config:
             raise ValueError(f"moves must be 4 or 8, got {self.moves}")
         if self.equivalence_grid and self.equivalence_grid < 2:
             raise ValueError(f"equivalence_grid must be 0 or >= 2, got {self.equivalence_grid}")
+
+    @property
+    def fits_batched(self) -> bool:
+        """Whether the fits run as batches (:attr:`batched`, CMA-ES without restarts)."""
+        return self.batched and self.method == "cmaes" and not self.restarts
 
     def thesis_values(self, task_index: int) -> tuple[float, ...] | None:
         """The thesis's recovered values for task ``task_index`` if it is one of the thesis's."""
@@ -242,9 +253,11 @@ def _fit_one(
     seed: int,
     task,
     want_intervals: bool,
+    done: FitResult | None = None,
 ) -> dict:
+    """One fit's record; ``done``: the fit's result from a batch (else it is fitted here)."""
     objective = Objective(model, demos)
-    result = fit(
+    result = done or fit(
         model,
         demos,
         method=config.method,
@@ -445,8 +458,9 @@ def _task_jobs(config: Config, models, task, t: int, layouts) -> list[tuple]:
     return jobs
 
 
-def _run_job(config: Config, models, layouts, seeds, advance, job: tuple):
-    """One job of :func:`_task_jobs`: a fit's record, or a policy-equivalent set."""
+def _run_job(config: Config, models, layouts, seeds, advance, job: tuple, done=None):
+    """One job: a fit's record (``done``: its batch's result, if any), a policy-equivalent set,
+    or a batch of one setting's fits (:func:`_fit_batch`)."""
     kind, t, i, setting, inputs = job
     if kind == "equivalent":
         features, q_true = inputs
@@ -454,9 +468,19 @@ def _run_job(config: Config, models, layouts, seeds, advance, job: tuple):
             models["truth"], features, q_true, n_grid=config.equivalence_grid
         )
     layout_seeds, fit_seeds = seeds
+    if kind == "batch":
+        return _fit_batch(models[setting], inputs, fit_seeds)
     demos, q_true, features, profile = inputs
     rec = _fit_one(
-        config, models[setting], demos, q_true, features, fit_seeds[i], config.tasks[t], profile
+        config,
+        models[setting],
+        demos,
+        q_true,
+        features,
+        fit_seeds[i],
+        config.tasks[t],
+        profile,
+        done,
     )
     rec["layout"] = {"seed": layout_seeds[i], "objects": [c.tolist() for c in layouts[i].objects]}
     rec["n_decisions"] = len(demos)
@@ -465,42 +489,83 @@ def _run_job(config: Config, models, layouts, seeds, advance, job: tuple):
 
 
 def _table_unit(unit: tuple, seed: int = 0):
-    """One job of :func:`_task_jobs` as a Dask work unit (:func:`pmirl.parallel.map_units`):
-    ``unit = (config, models, layouts, seeds, job)``; its seeds are the layout's (``seed``, the
-    unit's, is not used), so the record is the one the thread pool gives."""
-    config, models, layouts, seeds, job = unit
-    return _run_job(config, models, layouts, seeds, no_progress, job)
+    """One job of :func:`_run_job` as a Dask work unit (:func:`pmirl.parallel.map_units`):
+    ``unit = (config, models, layouts, seeds, job, done)``; its seeds are the layout's
+    (``seed``, the unit's, is not used), so the result is the one the thread pool gives."""
+    config, models, layouts, seeds, job, done = unit
+    return _run_job(config, models, layouts, seeds, no_progress, job, done)
+
+
+def _fit_batch(model: ModularModel, jobs: list[tuple], fit_seeds) -> list[FitResult]:
+    """The fit jobs of one setting at once (:func:`fit_cmaes_batched`, the layouts' seeds);
+    objectives of different specialisations (:attr:`pmirl.objective.Objective.spec`) go into
+    batches of their own."""
+    objectives = batch_objectives(model, [job[4][0] for job in jobs])
+    groups: dict = {}
+    for k, objective in enumerate(objectives):
+        groups.setdefault(objective.spec, []).append(k)
+    results: list = [None] * len(jobs)
+    for members in groups.values():
+        done = fit_cmaes_batched(
+            [objectives[k] for k in members], random_state=[fit_seeds[jobs[k][2]] for k in members]
+        )
+        for k, result in zip(members, done, strict=True):
+            results[k] = result
+    return results
+
+
+def _map_jobs(config: Config, models, layouts, seeds, advance, jobs, done) -> list:
+    """Run ``jobs`` (``done``: batch results by fit key): in a pool of threads on the cores
+    (:func:`pmirl.fitting.pool.thread_map`; CMA-ES with restarts: one at a time), or inside a
+    :func:`pmirl.parallel.cluster` block each as a work unit on that cluster."""
+    if active_client() is not None:
+        units = {job[:4]: (config, models, layouts, seeds, job, done.get(job[:4])) for job in jobs}
+        steps = {key: int(key[0] == "fit") for key in units}  # the bar counts fits
+        return list(map_units(_table_unit, units, advance=advance, steps=steps).values())
+    threads = None if thread_safe(config.method, config.restarts) else 1
+    return thread_map(
+        lambda job: _run_job(config, models, layouts, seeds, advance, job, done.get(job[:4])),
+        jobs,
+        threads,
+    )
 
 
 def _all_records(config: Config, models, layouts, seeds, advance) -> dict[int, dict[str, list]]:
     """Every task's fits per setting and policy-equivalent sets: ``{t: {"equivalent": [...],
     setting: [record per layout]}}``.
 
-    The jobs are independent and seeded per layout. In this process they all run in one pool
-    of threads on the cores (:func:`pmirl.fitting.pool.thread_map`; CMA-ES with restarts: one
-    at a time); inside a :func:`pmirl.parallel.cluster` block each is a work unit on that Dask
-    cluster (:func:`_table_unit`). The records do not depend on it.
+    Two stages of independent jobs (:func:`_map_jobs`), seeded per layout, so the records do
+    not depend on where they run: first the policy-equivalent sets and, with
+    :attr:`Config.fits_batched`, each setting's fits as one batch; then every fit's record
+    (from its batch's result, or fitted there one at a time).
     """
     jobs = [
         j
         for t, task in enumerate(config.tasks)
         for j in _task_jobs(config, models, task, t, layouts)
     ]
-    if active_client() is not None:
-        units = {job[:4]: (config, models, layouts, seeds, job) for job in jobs}
-        steps = {key: int(key[0] == "fit") for key in units}  # the bar counts fits
-        mapped = map_units(_table_unit, units, advance=advance, steps=steps)
-        done = list(mapped.values())
-    else:
-        threads = None if thread_safe(config.method, config.restarts) else 1
-        done = thread_map(
-            lambda job: _run_job(config, models, layouts, seeds, advance, job), jobs, threads
-        )
+    fits = [job for job in jobs if job[0] == "fit"]
+    first = [job for job in jobs if job[0] == "equivalent"]
+    if config.fits_batched:
+        by_setting = {s: [job for job in fits if job[3] == s] for s in config.settings}
+        first = [("batch", None, None, s, by_setting[s]) for s in config.settings] + first
+    done = _map_jobs(config, models, layouts, seeds, advance, first, {})
+    batches = {
+        job[:4]: result
+        for batch, results in zip(first, done, strict=True)
+        if batch[0] == "batch"
+        for job, result in zip(batch[4], results, strict=True)
+    }
     records = {
         t: {"equivalent": [], **{s: [] for s in config.settings}} for t in range(len(config.tasks))
     }
-    for (kind, t, _, setting, _), result in zip(jobs, done, strict=True):
-        records[t]["equivalent" if kind == "equivalent" else setting].append(result)
+    for (_, t, *_), result in zip(first, done, strict=True):
+        if t is not None:
+            records[t]["equivalent"].append(result)
+    for (_, t, _, setting, _), result in zip(
+        fits, _map_jobs(config, models, layouts, seeds, advance, fits, batches), strict=True
+    ):
+        records[t][setting].append(result)
     return records
 
 
