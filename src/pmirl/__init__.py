@@ -10,7 +10,6 @@ Pipeline: data (:mod:`pmirl.data`) -> features (:mod:`pmirl.features`; the domai
 """
 
 from pmirl import _jax  # noqa: F401  (enables float64 in JAX before anything else)
-from pmirl.estimator import ModularIRL
 from pmirl.features import Demonstrations, Features
 from pmirl.fitting import FitResult, fit
 from pmirl.model import ModularModel
@@ -18,6 +17,16 @@ from pmirl.modules import Module
 from pmirl.objective import Objective, log_likelihood
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    """``pmirl.ModularIRL`` loads on first use: its scikit-learn base (with pandas) takes ~0.4 s
+    to import, which every command would otherwise pay at start-up."""
+    if name == "ModularIRL":
+        from pmirl.estimator import ModularIRL
+
+        return ModularIRL
+    raise AttributeError(f"module 'pmirl' has no attribute {name!r}")
 
 ENVIRONMENTS = {
     "pmirl/Gridworld-v0": "pmirl.gridworld.env:GridworldEnv",

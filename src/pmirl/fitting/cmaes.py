@@ -11,7 +11,6 @@ from __future__ import annotations
 import time
 import warnings
 
-import cma
 import numpy as np
 
 from pmirl.fitting.result import FitResult
@@ -97,6 +96,8 @@ def fit_cmaes(
         if cost[i] < best["f"]:
             best["f"], best["u"] = float(cost[i]), us[i].copy()
         return cost.tolist()
+
+    import cma  # here, not at module level: it takes ~0.4 s to import (and matplotlib)
 
     options = _cma_options(random_state, verbose, max_evaluations, tolfun, popsize, restarts)
     with warnings.catch_warnings():

@@ -15,15 +15,18 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from pmirl.features import Demonstrations, Features
 from pmirl.model import ModularModel
 from pmirl.modules import Module
 from pmirl.report import to_jsonable, write_json
 from pmirl.softmax import per_decision_log_likelihood
+
+if TYPE_CHECKING:  # pandas loads in to_frame (~0.2 s of every command's start-up)
+    import pandas as pd
 
 RESULT_FORMAT = "pmirl.FitResult"
 RESULT_VERSION = 1
@@ -223,6 +226,8 @@ class FitResult(SavedAsJson):
         rows.update(self._rule_rows())
         for key, (low, high) in self.intervals.items():
             _attach_interval(rows, key, float(low), float(high))
+        import pandas as pd
+
         return pd.DataFrame(list(rows.values()), columns=list(FRAME_COLUMNS))
 
     def _rule_rows(self) -> dict:
