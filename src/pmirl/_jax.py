@@ -43,9 +43,11 @@ CACHE_ENV = "PMIRL_JAX_CACHE"
 """Environment variable: the compilation cache folder, or ``off`` to switch the cache off."""
 CACHE_OFF = ("", "0", "off", "no", "false", "none")
 """Values of :data:`CACHE_ENV` (any case) that switch the cache off."""
-MIN_COMPILE_SECONDS = 0.05
-"""Only compilations that took longer are cached (JAX's default, 1 s, would cache none of
-pmirl's: each compiles in 0.1 to 0.5 s on a CPU, and a study makes dozens of them)."""
+MIN_COMPILE_SECONDS = 0.0
+"""Only compilations that took longer are cached: none is left out. JAX's default, 1 s, would
+cache none of pmirl's (each compiles in 0.1 to 0.5 s on a CPU, and a study makes dozens), and
+0.05 s left out the ~500 small executables of NumPyro's eagerly vmapped NUTS initialisation
+(~9 ms each): caching them took the demo's hierarchical fit from 22 to 14 s (docs/speed.md)."""
 
 
 def default_cache_dir(environ=os.environ) -> Path:
