@@ -60,7 +60,7 @@ from pmirl.fitting import METHODS, FitResult, fit
 from pmirl.fitting.batched import batch_objectives
 from pmirl.fitting.batched_cmaes import fit_cmaes_batched
 from pmirl.fitting.intervals import profile_intervals
-from pmirl.fitting.pool import thread_map, thread_safe
+from pmirl.fitting.pool import thread_safe
 from pmirl.gridworld.equivalence import policy_equivalent_set
 from pmirl.gridworld.layout import (
     TIE_RULES,
@@ -72,7 +72,7 @@ from pmirl.metrics import policy_agreement
 from pmirl.model import ModularModel
 from pmirl.modules import OBJECT_MODES, Module
 from pmirl.objective import Objective
-from pmirl.parallel import active_client, map_units, no_progress
+from pmirl.parallel import map_units, no_progress
 from pmirl.report import fmt, markdown_table, spawn_seeds, write_csv, write_json
 from pmirl.thesis import TABLE_4_1_RECOVERED as THESIS_RECOVERED
 from pmirl.thesis import TABLE_4_1_TASKS as THESIS_TASKS
@@ -488,12 +488,12 @@ def _run_job(config: Config, models, layouts, seeds, advance, job: tuple, done=N
     return rec
 
 
-def _table_unit(unit: tuple, seed: int = 0):
-    """One job of :func:`_run_job` as a Dask work unit (:func:`pmirl.parallel.map_units`):
+def _table_unit(unit: tuple, seed: int = 0, advance=no_progress):
+    """One job of :func:`_run_job` as a work unit (:func:`pmirl.parallel.map_units`):
     ``unit = (config, models, layouts, seeds, job, done)``; its seeds are the layout's
-    (``seed``, the unit's, is not used), so the result is the one the thread pool gives."""
+    (``seed``, the unit's, is not used), so the result is the same wherever it runs."""
     config, models, layouts, seeds, job, done = unit
-    return _run_job(config, models, layouts, seeds, no_progress, job, done)
+    return _run_job(config, models, layouts, seeds, advance, job, done)
 
 
 def _fit_batch(model: ModularModel, jobs: list[tuple], fit_seeds) -> list[FitResult]:
@@ -515,19 +515,14 @@ def _fit_batch(model: ModularModel, jobs: list[tuple], fit_seeds) -> list[FitRes
 
 
 def _map_jobs(config: Config, models, layouts, seeds, advance, jobs, done) -> list:
-    """Run ``jobs`` (``done``: batch results by fit key): in a pool of threads on the cores
-    (:func:`pmirl.fitting.pool.thread_map`; CMA-ES with restarts: one at a time), or inside a
-    :func:`pmirl.parallel.cluster` block each as a work unit on that cluster."""
-    if active_client() is not None:
-        units = {job[:4]: (config, models, layouts, seeds, job, done.get(job[:4])) for job in jobs}
-        steps = {key: int(key[0] == "fit") for key in units}  # the bar counts fits
-        return list(map_units(_table_unit, units, advance=advance, steps=steps).values())
+    """Run ``jobs`` (``done``: batch results by fit key) as :func:`pmirl.parallel.map_units`
+    units: in a pool of threads on the cores (CMA-ES with restarts: one at a time), or inside a
+    :func:`pmirl.parallel.cluster` block on that cluster."""
+    units = {job[:4]: (config, models, layouts, seeds, job, done.get(job[:4])) for job in jobs}
+    steps = {key: int(key[0] == "fit") for key in units}  # the bar counts fits
     threads = None if thread_safe(config.method, config.restarts) else 1
-    return thread_map(
-        lambda job: _run_job(config, models, layouts, seeds, advance, job, done.get(job[:4])),
-        jobs,
-        threads,
-    )
+    mapped = map_units(_table_unit, units, advance=advance, steps=steps, threads=threads)
+    return list(mapped.values())
 
 
 def _all_records(config: Config, models, layouts, seeds, advance) -> dict[int, dict[str, list]]:
