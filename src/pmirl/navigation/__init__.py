@@ -10,6 +10,7 @@ Pipeline of a walking study, one module each:
 - :mod:`~pmirl.navigation.evaluate`: agents compared on human decisions, cross-validation,
   module importance.
 - :mod:`~pmirl.navigation.simulate`: agents walking scenes; synthetic subjects with known
-  parameters.
+  parameters. :mod:`~pmirl.navigation.lockstep` walks many of them at once;
+  :mod:`~pmirl.navigation.walk_features` is the walker's state as module features.
 - :mod:`~pmirl.navigation.env`: the Gymnasium environment ``pmirl/Navigation-v0``.
 """
