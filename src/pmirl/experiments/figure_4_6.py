@@ -291,6 +291,7 @@ def plot(results: dict[int, dict], config: Config, path: Path, mode: str) -> Pat
         bar = fig.colorbar(shown, ax=ax, shrink=0.85)
         bar.set_label("max log L - log L  (+1, log scale)", fontsize=8)
         bar.ax.tick_params(labelsize=7)
+        bar.ax.minorticks_off()  # a log colorbar's minor labels cost a second of layout
     for ax in axes[len(tasks) :]:
         ax.axis("off")
     title = (
