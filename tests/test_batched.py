@@ -6,7 +6,7 @@ from test_fit import MODULES, simulated
 
 from pmirl.arbitration import Rule
 from pmirl.fitting import fit_lbfgs
-from pmirl.fitting.batched import batch_objectives, fit_all, fit_batched
+from pmirl.fitting.batched import batch_objectives, can_batch, fit_all, fit_batched
 from pmirl.model import ModularModel
 from pmirl.modules import Module
 from pmirl.objective import Objective
@@ -78,6 +78,29 @@ def test_fit_all_batched_equals_one_at_a_time(data):
     assert [r.optimizer for r in one] == ["lbfgs"] * 3
     assert [r.optimizer for r in many] == ["lbfgs-batched"] * 3
     assert_same_fits(many, one)
+
+
+@pytest.mark.parametrize("likelihood", ["honest", "thesis"])
+def test_fit_all_batched_cmaes_equals_pycma_one_at_a_time(data, likelihood):
+    """CMA-ES batches in either likelihood convention (it needs no gradient)."""
+    model = ModularModel(MODULES, estimate_eta=True, eta_max=50.0)
+    rng = np.random.default_rng(4)
+    weights = [(rng.random(500) > 0.25).astype(float) for _ in range(3)]
+    kwargs = {"random_state": [7, 8, 9], "likelihood": likelihood, "method": "cmaes"}
+    one = fit_all(model, data[1], weights, **kwargs)
+    many = fit_all(model, data[1], weights, batched=True, options={"restarts": 0}, **kwargs)
+    assert [r.optimizer for r in one] == ["cmaes"] * 3
+    assert [r.optimizer for r in many] == ["cmaes-batched"] * 3
+    assert_same_fits(many, one)
+
+
+def test_can_batch():
+    assert can_batch("lbfgs", "honest", {"n_starts": 2})
+    assert not can_batch("lbfgs", "thesis", {})  # a kink at zero rewards
+    assert not can_batch("lbfgs", "honest", {"x0": None})
+    assert can_batch("cmaes", "thesis", {"popsize": 12, "restarts": 0})
+    assert not can_batch("cmaes", "honest", {"restarts": 2})  # IPOP restarts: pycma only
+    assert not can_batch("adam", "honest", {})
 
 
 def test_batched_refuses_a_combination_rule(data):

@@ -32,10 +32,14 @@ import optax
 
 from pmirl._jax import jax, jnp
 from pmirl.features import Demonstrations
+from pmirl.fitting.batched_cmaes import fit_cmaes_batched
 from pmirl.fitting.lbfgs import objective_starts
 from pmirl.fitting.result import FitResult
+from pmirl.fitting.stack import batch_objectives, seeds_for, stack_objectives
 from pmirl.model import ModularModel
-from pmirl.objective import Objective, padded_size, pure_objective
+from pmirl.objective import Objective, pure_objective
+
+__all__ = ["batch_objectives", "can_batch", "fit_all", "fit_batched"]
 
 EDGE = 1e-6
 """Start points are kept this far (unit cube) inside the bounds, where ``logit`` is finite."""
@@ -132,43 +136,6 @@ def _solve(spec, max_iterations, z0, lo, span, is_reward, ftol, distance, weight
     return jax.vmap(starts)(z0, distance, weights, l1)
 
 
-def _stack(objectives: Sequence[Objective]):
-    """The shared spec and the objectives' data stacked on a new leading axis."""
-    if not objectives:
-        raise ValueError("fit_batched needs at least one objective")
-    spec = objectives[0].spec
-    if spec.model.rule.name != "sum":
-        raise ValueError(
-            f"fit_batched fits the sum rule only, not '{spec.model.rule.name}': "
-            "fit combination-rule models one at a time with pmirl.fit"
-        )
-    shape = objectives[0].data[0].shape
-    for i, obj in enumerate(objectives):
-        if obj.spec != spec:
-            raise ValueError(
-                f"objective {i} has another model, likelihood or layout than objective 0: "
-                "a batch is one model on data of one shape"
-            )
-        if obj.data[0].shape != shape or obj.data[0].dtype != objectives[0].data[0].dtype:
-            raise ValueError(
-                f"objective {i} has data of shape {obj.data[0].shape}, objective 0 {shape}: "
-                "build them with one pad_to (see batch_objectives)"
-            )
-    distance = jnp.stack([o.data[0] for o in objectives])
-    weights = jnp.stack([o.data[1] for o in objectives])
-    l1 = jnp.asarray([o.l1 for o in objectives])
-    return spec, (distance, weights, l1)
-
-
-def _seeds(random_state: int | Sequence[int], n: int) -> list[int]:
-    if isinstance(random_state, int | np.integer):
-        return [int(random_state)] * n
-    seeds = [int(s) for s in random_state]
-    if len(seeds) != n:
-        raise ValueError(f"random_state has {len(seeds)} seeds for {n} objectives")
-    return seeds
-
-
 def fit_batched(
     objectives: Sequence[Objective],
     n_starts: int = 8,
@@ -192,7 +159,7 @@ def fit_batched(
         One :class:`FitResult` per objective, in order; ``optimizer`` is ``"lbfgs-batched"``,
         ``extra`` holds every start's objective and the batch's size and wall time.
     """
-    spec, data = _stack(objectives)
+    spec, data = stack_objectives(objectives)
     model = spec.model
     if spec.likelihood != "honest":
         raise ValueError(
@@ -200,7 +167,7 @@ def fit_batched(
             "convention (normalised rewards) has a kink at zero rewards that L-BFGS cannot "
             "cross; fit it with fit_lbfgs or fit_cmaes"
         )
-    seeds = _seeds(random_state, len(objectives))
+    seeds = seeds_for(random_state, len(objectives))
     x0 = [None] * len(objectives) if x0 is None else list(x0)
     lo, span = _bounds(model)
     starts = np.stack(
@@ -243,39 +210,21 @@ def fit_batched(
     return results
 
 
-def batch_objectives(
-    model: ModularModel,
-    demos: Sequence[Demonstrations],
-    weights: Sequence[np.ndarray | None] | None = None,
-    l1: float | Sequence[float] = 0.0,
-    likelihood: str = "honest",
-    dtype: str = "float64",
-) -> list[Objective]:
-    """Objectives of one model on several data sets, padded to one shape (one compilation).
-
-    ``fit_batched(batch_objectives(model, demos, ...), **options)`` fits them all at once.
-    """
-    demos = list(demos)
-    weights = [None] * len(demos) if weights is None else list(weights)
-    l1s = [float(l1)] * len(demos) if np.isscalar(l1) else [float(v) for v in l1]
-    if not len(weights) == len(l1s) == len(demos):
-        raise ValueError(
-            f"{len(demos)} data sets, {len(weights)} weight vectors, {len(l1s)} L1 weights"
-        )
-    size = padded_size(max((len(d) for d in demos), default=0))
-    return [
-        Objective(model, d, l1=lam, weights=w, pad_to=size, likelihood=likelihood, dtype=dtype)
-        for d, w, lam in zip(demos, weights, l1s, strict=True)
-    ]
-
-
 BATCHED_OPTIONS = ("n_starts", "max_iterations", "tol")
 """The L-BFGS options :func:`fit_batched` takes (those of :func:`pmirl.fitting.fit_lbfgs`)."""
+BATCHED_CMAES_OPTIONS = ("sigma0", "popsize", "max_evaluations", "tolfun")
+"""The CMA-ES options :func:`pmirl.fitting.batched_cmaes.fit_cmaes_batched` takes (those of
+:func:`pmirl.fitting.fit_cmaes` but restarts)."""
 
 
 def can_batch(method: str, likelihood: str, options: Mapping[str, Any]) -> bool:
-    """Whether fits of these settings can run as one batch (L-BFGS, honest likelihood)."""
-    return method == "lbfgs" and likelihood == "honest" and set(options) <= set(BATCHED_OPTIONS)
+    """Whether fits of these settings can run as one batch: L-BFGS with the honest likelihood
+    (:func:`fit_batched`), or CMA-ES without restarts, either likelihood
+    (:func:`pmirl.fitting.batched_cmaes.fit_cmaes_batched`)."""
+    if method == "lbfgs":
+        return likelihood == "honest" and set(options) <= set(BATCHED_OPTIONS)
+    rest = {k for k, v in options.items() if not (k == "restarts" and not v)}
+    return method == "cmaes" and rest <= set(BATCHED_CMAES_OPTIONS)
 
 
 def fit_all(
@@ -291,15 +240,21 @@ def fit_all(
 ) -> list[FitResult]:
     """One fit of ``model`` per weight vector (e.g. the training trials of each fold).
 
-    With ``batched`` and where :func:`can_batch`, as one batch (:func:`fit_batched`), else one
-    at a time with :func:`pmirl.fitting.fit`; the same answers either way (tested). One at a
-    time is the default: on a CPU, scipy's L-BFGS-B per fit was faster than the vectorised
-    batch (whose problems wait for the slowest; benchmarks/bench_study.py, docs/speed.md).
+    With ``batched`` and where :func:`can_batch`, as one batch (:func:`fit_batched` for L-BFGS,
+    :func:`pmirl.fitting.batched_cmaes.fit_cmaes_batched` for CMA-ES), else one at a time with
+    :func:`pmirl.fitting.fit`; the same answers either way (log likelihood within 1e-4,
+    tested). One at a time is the default for L-BFGS: on a CPU, scipy's L-BFGS-B per fit was
+    faster than the vectorised batch (whose problems wait for the slowest;
+    benchmarks/bench_study.py, docs/speed.md); the batched CMA-ES is several times faster than
+    pycma's (whose own Python costs more than the small objectives).
     """
     options = dict(options or {})
-    seeds = _seeds(random_state, len(weights))
+    seeds = seeds_for(random_state, len(weights))
     if batched and can_batch(method, likelihood, options) and len(weights) > 1:
-        objectives = batch_objectives(model, [demos] * len(weights), weights, l1)
+        objectives = batch_objectives(model, [demos] * len(weights), weights, l1, likelihood)
+        if method == "cmaes":
+            options.pop("restarts", None)
+            return fit_cmaes_batched(objectives, random_state=seeds, **options)
         return fit_batched(objectives, random_state=seeds, **options)
     from pmirl.fitting import fit  # lazily: pmirl.fitting may import this module
 

@@ -39,8 +39,8 @@ from typing import NamedTuple
 import numpy as np
 
 from pmirl._jax import jax, jnp
-from pmirl.fitting.batched import _seeds, _stack
 from pmirl.fitting.result import FitResult
+from pmirl.fitting.stack import seeds_for, stack_objectives
 from pmirl.objective import Objective, pure_objective
 
 MARGIN = 0.05
@@ -285,7 +285,7 @@ def fit_cmaes_batched(
 
     Args:
         objectives: objectives of one model and likelihood on data of one padded shape
-            (:func:`pmirl.fitting.batched.batch_objectives`); L1 and decision weights may differ.
+            (:func:`pmirl.fitting.stack.batch_objectives`); L1 and decision weights may differ.
         x0: per objective a start point in parameter units (None: the centre of the bounds).
         sigma0: initial step size in the unit cube.
         popsize: population size (default ``4 + floor(3 ln D)``, pycma's).
@@ -300,12 +300,12 @@ def fit_cmaes_batched(
     Returns:
         One :class:`FitResult` per objective, in order (``optimizer="cmaes-batched"``).
     """
-    spec, data = _stack(objectives)
+    spec, data = stack_objectives(objectives)
     model = spec.model
     c = constants(model.n_parameters, popsize)
     lo, hi = model.bounds[:, 0], model.bounds[:, 1]
     span = np.where(hi > lo, hi - lo, 1.0)
-    seeds = _seeds(random_state, len(objectives))
+    seeds = seeds_for(random_state, len(objectives))
     x0 = [None] * len(objectives) if x0 is None else list(x0)
     if len(x0) != len(objectives):
         raise ValueError(f"x0 has {len(x0)} start points for {len(objectives)} objectives")
