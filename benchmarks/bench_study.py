@@ -1,16 +1,19 @@
 """Study-level speed: many fits one at a time, as one batch, and on Dask with 1 and 2 workers.
 
 The study: ``--fits`` fits of one navigation-sized model (3 modules, reward and discount each,
-eta estimated; multi-start L-BFGS) to simulated decisions, each with its own training weights
-(the folds x subjects of a study). All measured in this run:
+eta estimated; multi-start L-BFGS, or CMA-ES with ``--method cmaes``) to simulated decisions,
+each with its own training weights (the folds x subjects of a study). All measured in this run:
 
-- *serial*: one :func:`pmirl.fitting.fit` after another (how the study loops ran before);
-- *batched*: :func:`pmirl.fitting.batched.fit_all`, one compiled, vectorised L-BFGS;
+- *serial*: one :func:`pmirl.fitting.fit` after another (how the study loops ran before;
+  CMA-ES: pycma);
+- *batched*: :func:`pmirl.fitting.batched.fit_all`, one compiled, vectorised L-BFGS (or the
+  compiled CMA-ES of :mod:`pmirl.fitting.batched_cmaes`);
 - *Dask, N workers*: :func:`pmirl.parallel.map_units` of the serial fits on a local cluster
   of N single-threaded worker processes (each worker compiles once, in a warm-up unit that is
   not timed).
 
-Run: ``python benchmarks/bench_study.py [--fits 16] [--decisions 2000] [--workers 1 2]``
+Run: ``python benchmarks/bench_study.py [--fits 16] [--decisions 2000] [--workers 1 2]
+[--method lbfgs|cmaes]`` (``--workers`` with no number: no Dask rows)
 Prints fits per second and the load average (the machine may be shared).
 """
 
@@ -32,7 +35,7 @@ from pmirl.parallel import FitJob, dask_client, map_units, run_fit_job
 
 MODULES = tuple(Module(n, discount_bounds=(0.1, 0.9)) for n in ("target", "obstacle", "path"))
 MODEL = ModularModel(MODULES, estimate_eta=True, eta_max=1000.0)
-OPTIONS = {"n_starts": 4}
+OPTIONS = {"lbfgs": {"n_starts": 4}, "cmaes": {}}
 
 
 def simulated(n: int, seed: int) -> Demonstrations:
@@ -49,18 +52,24 @@ def simulated(n: int, seed: int) -> Demonstrations:
     return Demonstrations(f, (p.cumsum(1) > rng.random((n, 1))).argmax(1))
 
 
-def serial(demos, weights, seeds):
+def serial(demos, weights, seeds, method):
     return [
         fit(
             MODEL,
             demos,
-            "lbfgs",
+            method,
             random_state=s,
             objective=Objective(MODEL, demos, weights=w),
-            **OPTIONS,
+            **OPTIONS[method],
         )
         for w, s in zip(weights, seeds, strict=True)
     ]
+
+
+def batched(demos, weights, seeds, method):
+    return fit_all(
+        MODEL, demos, weights, method, random_state=seeds, options=OPTIONS[method], batched=True
+    )
 
 
 def timed(fn):
@@ -82,31 +91,31 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--fits", type=int, default=16)
     parser.add_argument("--decisions", type=int, default=2000)
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--workers", type=int, nargs="*", default=[1, 2])
+    parser.add_argument("--method", choices=sorted(OPTIONS), default="lbfgs")
     args = parser.parse_args()
+    method = args.method
     print(f"load average before: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})")
     demos = simulated(args.decisions, 0)
     rng = np.random.default_rng(1)
     weights = [(rng.random(len(demos)) > 0.2).astype(float) for _ in range(args.fits)]
     seeds = list(range(args.fits))
-    serial(demos, weights[:1], seeds[:1])  # compile
-    reference, t_serial = timed(lambda: serial(demos, weights, seeds))
-    fit_all(MODEL, demos, weights, random_state=seeds, options=OPTIONS, batched=True)  # compile
-    batched, t_batched = timed(
-        lambda: fit_all(MODEL, demos, weights, random_state=seeds, options=OPTIONS, batched=True)
-    )
+    serial(demos, weights[:1], seeds[:1], method)  # compile
+    reference, t_serial = timed(lambda: serial(demos, weights, seeds, method))
+    batched(demos, weights, seeds, method)  # compile
+    together, t_batched = timed(lambda: batched(demos, weights, seeds, method))
     gap = max(
-        abs(a.log_likelihood - b.log_likelihood) for a, b in zip(batched, reference, strict=True)
+        abs(a.log_likelihood - b.log_likelihood) for a, b in zip(together, reference, strict=True)
     )
     jobs = {
-        i: FitJob(MODEL, demos, method="lbfgs", weights=w, options=OPTIONS)
+        i: FitJob(MODEL, demos, method=method, weights=w, options=OPTIONS[method])
         for i, w in enumerate(weights)
     }
     rates = {n: dask_rate(jobs, n) for n in args.workers}
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     print(
-        f"{args.fits} fits of {args.decisions} decisions; batched vs serial: max |delta LL| "
-        f"= {gap:.2e}"
+        f"{args.fits} {method} fits of {args.decisions} decisions; batched vs serial: "
+        f"max |delta LL| = {gap:.2e}"
     )
     print(f"{'how':>22} | {'fits/s':>8} | vs serial")
     rows = [
