@@ -408,7 +408,9 @@ def _markdown(config: Config, rows: list[dict], wall: float) -> str:
         f"{config.size}x{config.size} grid, {config.n_modules} modules x {config.n_objects} "
         f"objects, {config.n_layouts} random layouts per task (seed {config.seed}), "
         f"{config.moves} moves, objects = `{config.objects}`, greedy expert on all states "
-        f"(ties = `{config.ties}`), optimizer `{config.method}`, eta_max = {config.eta_max:g}. "
+        f"(ties = `{config.ties}`), optimizer `{config.method}`"
+        + (" (compiled, each setting's fits as one batch)" if config.fits_batched else "")
+        + f", eta_max = {config.eta_max:g}. "
         f"Wall time {wall:.1f} s.\n",
         markdown_table(table, header),
         "",
