@@ -28,6 +28,7 @@ def __getattr__(name: str):
         return ModularIRL
     raise AttributeError(f"module 'pmirl' has no attribute {name!r}")
 
+
 ENVIRONMENTS = {
     "pmirl/Gridworld-v0": "pmirl.gridworld.env:GridworldEnv",
     "pmirl/Navigation-v0": "pmirl.navigation.env:NavigationEnv",
