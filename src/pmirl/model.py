@@ -158,25 +158,15 @@ class ModularModel:
         parameter, about a millisecond each: seconds in a study's scoring of its fits).
         """
         numpy = isinstance(theta, np.ndarray)
-        theta = theta if numpy else jnp.asarray(theta)
-        out = []
-        for base, (modules, entries) in zip(self._base_arrays(), self._slots(), strict=True):
-            if numpy:
-                base[modules] = theta[entries]
-                out.append(base)
-            else:
-                out.append(jnp.asarray(base).at[modules].set(theta[entries]))
-        eta = 1.0 if self.estimate_eta else self.eta
-        return *out, eta
-
-    def _slots(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-        """For rewards, discounts and radii (in this order): the modules whose value is free
-        and the entries of ``theta`` that hold them (``[k]`` integer arrays each)."""
-        slots = {"reward": ([], []), "discount": ([], []), "radius": ([], [])}
+        rewards, discounts, radii = (a if numpy else jnp.asarray(a) for a in self._base_arrays())
+        arrays = {"reward": rewards, "discount": discounts, "radius": radii}
         for j, (i, kind, _) in enumerate(self._layout()):
-            slots[kind][0].append(i)
-            slots[kind][1].append(j)
-        return tuple((np.array(m, np.int64), np.array(e, np.int64)) for m, e in slots.values())
+            if numpy:
+                arrays[kind][i] = theta[j]
+            else:
+                arrays[kind] = arrays[kind].at[i].set(theta[j])
+        eta = 1.0 if self.estimate_eta else self.eta
+        return arrays["reward"], arrays["discount"], arrays["radius"], eta
 
     def pack(
         self,
