@@ -4,6 +4,7 @@ aside, for ``simulate``, ``fit``, ``evaluate`` and ``reproduce`` commands."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -34,6 +35,8 @@ def _contents(folder: Path) -> dict[str, bytes | object]:
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
         key = str(path.relative_to(folder))
         data = path.read_bytes().replace(str(folder).encode(), b"<out>")
+        if path.suffix == ".md":  # a report's own wall time (Table 4.1: "Wall time 3.4 s.")
+            data = re.sub(rb"Wall time [0-9.]+ s", b"Wall time <t> s", data)
         out[key] = _without_timings(json.loads(data)) if path.suffix == ".json" else data
     return out
 
