@@ -5,7 +5,7 @@ Python overhead (the agent's Q values, the policy, building the decision) is mos
 :func:`walk_many` advances many walks together: at each step the states of all walks that
 share an agent (the same object) and a sampling become one
 :class:`pmirl.navigation.decisions.NavigationDecisions`
-(:func:`pmirl.navigation.simulate.decisions_of`), the agent scores them in one call, and each
+(:func:`pmirl.navigation.walk_features.decisions_of`), the agent scores them in one call, and each
 walk then picks its action with its own random generator. Every number of a walk is computed
 element by element, row by row, so each walk is the same, bit for bit, as when it walks alone
 (:func:`walk_many` of one job is :func:`pmirl.navigation.simulate.walk`; the tests compare
