@@ -176,3 +176,17 @@ def test_unpack_numpy_theta_gives_numpy_arrays_equal_to_the_jax_path():
     assert numpy_out[1][1] == 0.5 and numpy_out[0][2] == 0.25  # fixed values kept
     model.unpack(theta)  # no state shared between calls
     np.testing.assert_array_equal(model.unpack(theta)[0], numpy_out[0])
+
+
+def test_unit_cube_maps_onto_the_bounds_with_span_one_where_they_coincide():
+    model = ModularModel(
+        (Module("a", discount_bounds=(0.2, 0.8)), Module("b", discount_bounds=(0.5, 0.5))),
+        estimate_eta=True,
+        eta_max=10.0,
+    )
+    lo, span = model.unit_cube
+    np.testing.assert_array_equal(lo, model.bounds[:, 0])
+    np.testing.assert_array_equal(lo + span, np.where(span == 1.0, lo + 1.0, model.bounds[:, 1]))
+    b = list(model.parameter_names).index("b.discount")
+    assert span[b] == 1.0 and lo[b] == 0.5
+    assert span[list(model.parameter_names).index("a.discount")] == pytest.approx(0.6)

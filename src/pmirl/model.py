@@ -136,6 +136,13 @@ class ModularModel:
         return np.array(rows, dtype=np.float64).reshape(len(rows), 2)
 
     @property
+    def unit_cube(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, span)``: ``theta = lo + span * u`` maps the unit cube onto the bounds, where
+        the optimizers search (span 1 where a parameter's two bounds coincide)."""
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        return lo, np.where(hi > lo, hi - lo, 1.0)
+
+    @property
     def n_parameters(self) -> int:
         return len(self._layout()) + len(self._rule_layout())
 

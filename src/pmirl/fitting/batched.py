@@ -53,11 +53,6 @@ ZERO = 0.01
 slope is within the L1 weight (the subgradient optimality condition) are held at 0."""
 
 
-def _bounds(model: ModularModel) -> tuple[np.ndarray, np.ndarray]:
-    lo, hi = model.bounds[:, 0], model.bounds[:, 1]
-    return lo, np.where(hi > lo, hi - lo, 1.0)
-
-
 def _lbfgs(f, z0, max_iterations, ftol, gtol):
     """Minimise ``f`` from ``z0`` with optax's L-BFGS; ``(z, iterations, evaluations, done)``.
 
@@ -169,7 +164,7 @@ def fit_batched(
         )
     seeds = seeds_for(random_state, len(objectives))
     x0 = [None] * len(objectives) if x0 is None else list(x0)
-    lo, span = _bounds(model)
+    lo, span = model.unit_cube
     starts = np.stack(
         [
             np.stack(objective_starts(o, n_starts, seed, x))

@@ -303,8 +303,7 @@ def fit_cmaes_batched(
     spec, data = stack_objectives(objectives)
     model = spec.model
     c = constants(model.n_parameters, popsize)
-    lo, hi = model.bounds[:, 0], model.bounds[:, 1]
-    span = np.where(hi > lo, hi - lo, 1.0)
+    lo, span = model.unit_cube
     seeds = seeds_for(random_state, len(objectives))
     x0 = [None] * len(objectives) if x0 is None else list(x0)
     if len(x0) != len(objectives):

@@ -17,9 +17,8 @@ from pmirl.fitting.result import FitResult
 from pmirl.objective import Objective
 
 
-def _unit_maps(bounds: np.ndarray):
-    lo, hi = bounds[:, 0], bounds[:, 1]
-    span = np.where(hi > lo, hi - lo, 1.0)
+def _unit_maps(model):
+    lo, span = model.unit_cube
     return (lambda u: lo + np.clip(u, 0.0, 1.0) * span), (lambda x: (x - lo) / span)
 
 
@@ -80,8 +79,7 @@ def fit_cmaes(
     if restart_strategy not in ("ipop", "bipop"):
         raise ValueError(f"restart_strategy must be 'ipop' or 'bipop', got '{restart_strategy}'")
     model = objective.model
-    bounds = model.bounds
-    to_x, to_u = _unit_maps(bounds)
+    to_x, to_u = _unit_maps(model)
     u0 = np.full(model.n_parameters, 0.5) if x0 is None else to_u(model.check_theta(x0))
     start = time.perf_counter()
     best = {"f": np.inf, "u": u0.copy()}

@@ -57,8 +57,7 @@ def objective_starts(
 def _run_unit_cube(objective: Objective, x0: np.ndarray, max_iterations: int, tol: float):
     """One L-BFGS-B run in the unit cube; scipy's result with ``x`` in parameter units."""
     bounds = objective.model.bounds
-    lo = bounds[:, 0]
-    span = np.where(bounds[:, 1] > lo, bounds[:, 1] - lo, 1.0)
+    lo, span = objective.model.unit_cube
 
     def cost(u):
         value, grad = objective.value_and_grad(lo + np.clip(u, 0.0, 1.0) * span)
