@@ -198,12 +198,10 @@ class RulesJob:
 def run_rules_job(job: RulesJob, seed: int = 0) -> dict[str, FitResult]:
     """The fits of one :class:`RulesJob` (its own seed; ``seed``, the unit's, is not used).
 
-    BLAS runs on one thread for the unit (:mod:`pmirl._threads`), and
-    :func:`pmirl.parallel.map_units` holds it at one thread around the whole call: on a
-    threaded cluster
-    the units run side by side in this process, and with the limit set and restored between
-    units (multi-threaded OpenBLAS waking up in between) a reduced arbitration recovery took
-    7 to 15 s instead of about 1 s (measured at load 9).
+    BLAS runs on one thread for the unit (:mod:`pmirl._threads`; in this process
+    :func:`pmirl.parallel.map_units` holds that around all its units): with the limit set and
+    restored between units (multi-threaded OpenBLAS waking up in between) a reduced
+    arbitration recovery took 7 to 15 s instead of about 1 s (measured at load 9).
     """
     return fit_rules(job.data, job.settings, job.seed, job.weights)
 
