@@ -239,10 +239,9 @@ def _generation(c: _Constants, spec, lo, span, limits, s: _State, data):
 def _chunk(c, spec, length, states, slot_problem, lo, span, limits, *data):
     """``length`` generations of every slot; slot ``i`` works on problem ``slot_problem[i]``;
     ``limits = (sigma0, tolfun, max_evaluations)``."""
-    step = jax.vmap(
-        lambda s, p: _generation(c, spec, lo, span, limits, s, jax.tree.map(lambda a: a[p], data))
-    )
-    return jax.lax.fori_loop(0, length, lambda _, st: step(st, slot_problem), states)
+    slot_data = jax.tree.map(lambda a: a[slot_problem], data)  # once per chunk, not per step
+    step = jax.vmap(lambda s, d: _generation(c, spec, lo, span, limits, s, d))
+    return jax.lax.fori_loop(0, length, lambda _, st: step(st, slot_data), states)
 
 
 def _run(c, spec, bounds, starts, limits, data, slots, chunk):
