@@ -460,7 +460,10 @@ def _figure_fields(settings: dict, data_dir: Path, seeds, tasks: list[int]) -> d
 
 
 def _figures(names, fields, trials, fits, out, advance) -> tuple[dict, dict]:
-    """The figures ``names`` through the registry; their results and wall times."""
+    """The figures ``names`` through the registry; their results and wall times. With
+    ``fits`` (:data:`FIGURES`) a figure is given the fits and advances the bar itself; with
+    None (:data:`OTHER_FIGURES`, which fit on their own) it is given the trials only and
+    counts one step."""
     figures, timings = {}, {}
     for name in names:
         tick = time.perf_counter()
@@ -471,11 +474,10 @@ def _figures(names, fields, trials, fits, out, advance) -> tuple[dict, dict]:
             }
         else:
             advance(0, description=name.replace("figure-", "Figure "))
-            inputs = {"trials": trials, "fits": fits, "advance": advance}
-            if name in OTHER_FIGURES:
-                inputs = {"trials": trials}
+            given = fits is not None
+            inputs = {"trials": trials, **({"fits": fits, "advance": advance} if given else {})}
             figures[name] = _figure(name, fields[name], out, inputs)
-            if name in OTHER_FIGURES:
+            if not given:
                 advance()
         timings[name] = time.perf_counter() - tick
     return figures, timings
@@ -522,7 +524,7 @@ class _Lanes:
     def others(self) -> tuple:
         """Lane 2: ``(figures, timings)``."""
         names = OTHER_FIGURES if self.settings["other_figures"] else ()
-        return _figures(names, self.fields, self.trials, {}, self.out, self.advance)
+        return _figures(names, self.fields, self.trials, None, self.out, self.advance)
 
     def hierarchical(self) -> tuple:
         """Lane 3: ``(hierarchical, timings)``."""
