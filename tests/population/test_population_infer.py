@@ -113,3 +113,44 @@ def test_a_pooled_rule_model_carries_the_rule_parameters(small_population):
         for s in range(data.n_subjects)
     )
     np.testing.assert_allclose(ll.sum(), direct, rtol=1e-9)
+
+
+def test_compiled_initialisation_gives_numpyros_starting_state(small_population):
+    """The compiled NUTS initialisation (``compiled_init_nuts``) starts the chains where
+    NumPyro's eager one does: same position, potential, gradient and step size (rounding)."""
+    import jax
+    from numpyro.infer import NUTS, init_to_uniform
+
+    from pmirl.population.infer import compiled_init_nuts, nuts_kernel
+    from pmirl.population.model import Parameterisation, PopulationModel, Priors
+    from pmirl.population.pointwise import subject_objectives
+
+    data, model, _ = small_population
+    spec, stacked = subject_objectives(model, data, None)
+    pm = PopulationModel(
+        Parameterisation(model, Priors()), "hierarchical", data.n_subjects,
+        tuple(data.group_of_subject.tolist()), "mixed", spec,
+    )  # fmt: skip
+    sampler = Sampler(chains=2, seed=0)
+    compiled = nuts_kernel(pm, sampler)
+    assert isinstance(compiled, compiled_init_nuts()) and isinstance(compiled, NUTS)
+    eager = NUTS(
+        pm,
+        target_accept_prob=sampler.target_accept,
+        max_tree_depth=sampler.max_tree_depth,
+        dense_mass=sampler.dense_mass,
+        init_strategy=init_to_uniform(radius=1.0),
+    )
+    keys = jax.random.split(jax.random.PRNGKey(4), 2)
+    a = compiled.init(keys, 50, None, (stacked,))
+    b = eager.init(keys, 50, None, (stacked,))
+    for name in ("z", "z_grad"):
+        for site in b._asdict()[name]:
+            np.testing.assert_allclose(
+                a._asdict()[name][site], b._asdict()[name][site], rtol=1e-9, atol=1e-12
+            )
+    np.testing.assert_allclose(a.potential_energy, b.potential_energy, rtol=1e-12)
+    np.testing.assert_allclose(a.adapt_state.step_size, b.adapt_state.step_size, rtol=1e-6)
+    # and the compiled kernel samples: one vectorised step from that state
+    state = compiled.sample(a, (stacked,), {})
+    assert np.all(np.isfinite(state.potential_energy))

@@ -21,6 +21,7 @@ raised (as a warning) when R-hat > 1.01, an ESS < 400 or any transition diverged
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import threading
 import time
@@ -155,12 +156,38 @@ def run_nuts(pm: PopulationModel, stacked, sampler: Sampler, progress=False):
 EXTRA_FIELDS = ("diverging", "energy", "num_steps", "adapt_state.step_size", "accept_prob")
 
 
+@functools.cache
+def compiled_init_nuts() -> type:
+    """NumPyro's ``NUTS`` whose :meth:`init` runs under ``jax.jit``.
+
+    NumPyro initialises the chains eagerly (``vmap`` over chains outside ``jit``): each of its
+    ~500 operations is dispatched (and, without a compilation cache, compiled) on its own, ~5 s
+    of a 20 s demo fit. Compiled, the initialisation is one program: the same operations, so
+    the same starting state up to floating-point rounding (tested), and a different rounding of
+    the step-size search can then change the draws (not their distribution). The model's data
+    are arguments of the compiled function, not constants.
+    """
+    from numpyro.infer import NUTS
+
+    class CompiledInitNUTS(NUTS):
+        def init(self, rng_key, num_warmup, init_params=None, model_args=(), model_kwargs=None):
+            kwargs = {} if model_kwargs is None else model_kwargs
+
+            def init(key, params, args):
+                return NUTS.init(self, key, num_warmup, params, args, kwargs)
+
+            return jax.jit(init)(rng_key, init_params, tuple(model_args))
+
+    return CompiledInitNUTS
+
+
 def nuts_kernel(pm: PopulationModel, sampler: Sampler, inverse_mass_matrix=None):
     """NumPyro's NUTS on ``pm`` with the sampler's acceptance target, tree depth and mass
-    matrix (uniform starts within radius 1 where no start is given)."""
-    from numpyro.infer import NUTS, init_to_uniform
+    matrix (uniform starts within radius 1 where no start is given); its initialisation is
+    compiled (:func:`compiled_init_nuts`)."""
+    from numpyro.infer import init_to_uniform
 
-    return NUTS(
+    return compiled_init_nuts()(
         pm,
         target_accept_prob=sampler.target_accept,
         max_tree_depth=sampler.max_tree_depth,
