@@ -210,3 +210,23 @@ def test_demo_lanes_give_the_same_results_in_one_or_two_threads(tmp_path, monkey
     assert two == one
     for name in ("figure-4.5/figure-4.5.csv", "figure-4.6/figure-4.6.csv"):
         assert (tmp_path / "2" / name).read_text() == (tmp_path / "1" / name).read_text()
+
+
+@pytest.mark.slow
+def test_hierarchical_fit_in_a_process_of_its_own_is_the_same(tmp_path, monkeypatch):
+    """On several threads the hierarchical fit runs in another process (pmirl._spawn): the
+    same section, posterior tables and every other number as all in this process."""
+    pytest.importorskip("numpyro")
+    config = Config(n_subjects=2, n_trials=2, tasks=(4,), n_folds=0, other_figures=False)
+    results = {}
+    for threads in ("2", "1"):
+        monkeypatch.setenv("PMIRL_THREADS", threads)
+        run(config, tmp_path / threads, progress=False)
+        results[threads] = _untimed_json(tmp_path / threads)
+    assert results["2"]["hierarchical"]["status"] == "ok"
+    for result in results.values():
+        result["hierarchical"]["summary"].pop("sampling_time_s", None)
+    assert results["2"] == results["1"]
+    for name in ("truth.csv", "subjects.csv", "population.csv"):
+        two, one = (tmp_path / t / "hierarchical" / name for t in ("2", "1"))
+        assert two.read_text() == one.read_text()

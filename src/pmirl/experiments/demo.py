@@ -39,16 +39,18 @@ import dataclasses
 import inspect
 import json
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pmirl._spawn import SpawnError, spawned
 from pmirl.data.io import read_trials
 from pmirl.experiments import registry
 from pmirl.experiments.registry import ExperimentResult
 from pmirl.fitting import METHODS
-from pmirl.fitting.pool import thread_map
+from pmirl.fitting.pool import default_threads, thread_map
 from pmirl.fitting.result import model_to_dict
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.evaluate import EvalSettings, evaluation_table, n_fits
@@ -63,7 +65,7 @@ from pmirl.navigation.recovery import (
 from pmirl.navigation.simulate import DEFAULT_ETA, THESIS_PARAMETERS, write_study
 from pmirl.navigation.synthetic import StudySize, SubjectSpread
 from pmirl.parallel import map_units
-from pmirl.population.demo_fit import demo_lines, demo_posterior
+from pmirl.population.demo_fit import demo_lines, demo_posterior, skip_reason
 from pmirl.report import cells, fmt, markdown_table, spawn_seeds, to_jsonable, write_json
 from pmirl.report import progress as progress_bar
 from pmirl.thesis import TASK_NAMES
@@ -540,12 +542,40 @@ class _Lanes:
         )
         return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
+    def spawned_hierarchical(self):
+        """Lane 3 in a process of its own (:func:`pmirl._spawn.spawned`); a callable that
+        waits for it and returns what :meth:`hierarchical` does."""
+        self.advance(0, description="hierarchical Bayesian fit")
+        tick = time.perf_counter()
+        args = (self.trials, self.truth, list(self.folds), self.out)
+        future = spawned(demo_posterior, *args, self.settings["quick"], self.settings["seed"])
+
+        def wait():
+            try:
+                hierarchical = future.result()
+            except SpawnError as error:  # the process died: fit here instead
+                warnings.warn(
+                    f"{error}; running the hierarchical fit in this process", stacklevel=2
+                )
+                return self.hierarchical()
+            return hierarchical, {"hierarchical": time.perf_counter() - tick}
+
+        return wait
+
     def run(self) -> tuple:
-        """The lanes: ``(fitted, figures, hierarchical, timings)``. The longest (the
-        hierarchical fit) starts first, lane 2 when a thread is free."""
+        """The lanes: ``(fitted, figures, hierarchical, timings)``.
+
+        Lanes 1 and 2 run in two threads (one after the other with CMA-ES, which reseeds
+        NumPy's global generator). On several cores the hierarchical fit (mostly Python:
+        NumPyro traces its sampler, and the threads would share one interpreter lock) runs in
+        a process of its own beside them. ``PMIRL_THREADS=1`` runs everything one after the
+        other. The results are the same (tested).
+        """
         threads = None if self.settings["method"] == "lbfgs" else 1
-        lanes = [self.hierarchical, self.fitted, self.others]
-        third, first, second = thread_map(lambda lane: lane(), lanes, threads)
+        fits = skip_reason(self.truth, self.settings["quick"]) is None
+        wait = self.spawned_hierarchical() if fits and default_threads() > 1 else None
+        first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
+        third = self.hierarchical() if wait is None else wait()
         figures = {**first[1], **second[0]}
         return first[0], figures, third[0], {**first[2], **second[1], **third[1]}
 

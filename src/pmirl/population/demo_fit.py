@@ -30,6 +30,17 @@ def bayes_available() -> bool:
     return all(importlib.util.find_spec(m) is not None for m in ("numpyro", "arviz"))
 
 
+def skip_reason(truth: dict | None, quick: bool) -> str | None:
+    """Why :func:`demo_posterior` would skip the fit (None: it runs)."""
+    if truth is None:
+        return "given data have no truth to compare with"
+    if quick:
+        return "quick mode (run the demo without --quick)"
+    if not bayes_available():
+        return "the bayes extra is not installed (pip install 'pmirl[bayes]')"
+    return None
+
+
 def demo_posterior(
     trials: Sequence,
     truth: dict | None,
@@ -53,15 +64,9 @@ def demo_posterior(
         ``{"status": "ok", "task", "coverage", "summary", "files", "sampler"}`` or
         ``{"status": "skipped", "reason"}``.
     """
-    if truth is None:
-        return {"status": "skipped", "reason": "given data have no truth to compare with"}
-    if quick:
-        return {"status": "skipped", "reason": "quick mode (run the demo without --quick)"}
-    if not bayes_available():
-        return {
-            "status": "skipped",
-            "reason": "the bayes extra is not installed (pip install 'pmirl[bayes]')",
-        }
+    reason = skip_reason(truth, quick)
+    if reason is not None:
+        return {"status": "skipped", "reason": reason}
     import warnings
 
     from pmirl.population.infer import DiagnosticsWarning, Sampler

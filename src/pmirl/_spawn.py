@@ -1,0 +1,85 @@
+"""One call in a fresh Python process, beside this process's threads.
+
+Threads of one process share its interpreter lock: work that is mostly Python (tracing a
+sampler, walking agents, drawing figures) in two threads takes turns on one core. A call that
+needs no shared state runs instead in a process of its own, on its own core.
+
+The process is ``python -m pmirl._spawn``: it reads the pickled function and arguments from
+its standard input and writes the pickled result (or the exception raised) to its standard
+output. Unlike :mod:`multiprocessing`'s ``spawn``, it does not import the caller's main module
+again, so a script without an ``if __name__ == "__main__"`` guard is safe; ``fork`` is unsafe
+once JAX has started its threads. The process inherits the environment (``PMIRL_JAX_CACHE``
+and the like) and the standard error stream; what the function prints goes to standard error.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+from collections.abc import Callable
+from concurrent.futures import Future
+from threading import Thread
+
+
+class SpawnError(ChildProcessError):
+    """The process ended without a result (it crashed or could not start)."""
+
+
+def spawned(fn: Callable, *args) -> Future:
+    """``fn(*args)`` started in a new process; its :class:`~concurrent.futures.Future`.
+
+    ``fn`` must be importable (a module-level function) and its arguments picklable. The
+    future's ``result()`` returns what ``fn`` returned or raises what it raised, or
+    :class:`SpawnError` when the process ended without a result.
+    """
+    payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
+    future: Future = Future()
+    try:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "pmirl._spawn"], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+        )
+    except OSError as error:
+        future.set_exception(SpawnError(f"could not start {sys.executable}: {error}"))
+        return future
+
+    def wait() -> None:
+        out, _ = process.communicate(payload)
+        try:
+            ok, value = pickle.loads(out)
+        except Exception:  # noqa: BLE001 - no result at all: say how the process ended
+            future.set_exception(
+                SpawnError(
+                    f"the process running {fn.__qualname__} exited with {process.returncode}"
+                )
+            )
+            return
+        if ok:
+            future.set_result(value)
+        else:
+            future.set_exception(value)
+
+    Thread(target=wait, daemon=True).start()
+    return future
+
+
+def _serve() -> None:
+    """The child's side: read ``(fn, args)``, run it, write ``(ok, result or exception)``."""
+    fn, args = pickle.loads(sys.stdin.buffer.read())
+    out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # prints go to standard error
+    try:
+        reply = (True, fn(*args))
+    except BaseException as error:  # noqa: BLE001 - sent back to the caller
+        reply = (False, error)
+    try:
+        data = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as error:  # noqa: BLE001 - an unpicklable result or exception
+        data = pickle.dumps((False, SpawnError(f"result not picklable: {error!r}")))
+    out.write(data)
+    out.close()
+
+
+if __name__ == "__main__":
+    _serve()

@@ -1,0 +1,41 @@
+"""pmirl._spawn: one call in a fresh process, its result or its exception back."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from pmirl._spawn import SpawnError, spawned
+
+
+def test_the_call_runs_in_another_process_and_returns_its_result():
+    assert spawned(os.getpid).result(timeout=60) != os.getpid()
+    assert spawned(divmod, 17, 5).result(timeout=60) == (3, 2)
+
+
+def test_an_exception_of_the_call_is_raised_here():
+    with pytest.raises(ValueError, match="invalid literal"):
+        spawned(int, "x").result(timeout=60)
+
+
+def test_a_process_that_dies_without_a_result_is_a_spawn_error():
+    with pytest.raises(SpawnError, match="exited with 3"):
+        spawned(os._exit, 3).result(timeout=60)
+
+
+def test_what_the_call_prints_does_not_corrupt_its_result():
+    assert spawned(print, "to standard error").result(timeout=60) is None
+
+
+def test_a_script_without_a_main_guard_is_not_run_again(tmp_path):
+    """multiprocessing's spawn would import the caller's main module in the child again."""
+    script = tmp_path / "script.py"
+    script.write_text(
+        "import os\nfrom pmirl._spawn import spawned\n"
+        "print('parent', os.getpid(), spawned(os.getpid).result(timeout=60))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert out.stdout.count("parent") == 1, out.stdout
