@@ -39,3 +39,10 @@ def test_a_script_without_a_main_guard_is_not_run_again(tmp_path):
         [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True
     )
     assert out.stdout.count("parent") == 1, out.stdout
+
+
+def test_the_process_imports_this_pmirl():
+    """The child runs the same code as the caller (this pmirl's folder first on its path)."""
+    import pmirl
+
+    assert spawned(eval, "__import__('pmirl').__file__").result(timeout=60) == pmirl.__file__

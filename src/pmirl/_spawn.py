@@ -9,7 +9,8 @@ its standard input and writes the pickled result (or the exception raised) to it
 output. Unlike :mod:`multiprocessing`'s ``spawn``, it does not import the caller's main module
 again, so a script without an ``if __name__ == "__main__"`` guard is safe; ``fork`` is unsafe
 once JAX has started its threads. The process inherits the environment (``PMIRL_JAX_CACHE``
-and the like) and the standard error stream; what the function prints goes to standard error.
+and the like; this ``pmirl``'s folder first on ``PYTHONPATH``) and the standard error stream;
+what the function prints goes to standard error.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from concurrent.futures import Future
+from pathlib import Path
 from threading import Thread
 
 
@@ -38,7 +40,10 @@ def spawned(fn: Callable, *args) -> Future:
     future: Future = Future()
     try:
         process = subprocess.Popen(
-            [sys.executable, "-m", "pmirl._spawn"], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+            [sys.executable, "-m", "pmirl._spawn"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=_environment(),
         )
     except OSError as error:
         future.set_exception(SpawnError(f"could not start {sys.executable}: {error}"))
@@ -62,6 +67,15 @@ def spawned(fn: Callable, *args) -> Future:
 
     Thread(target=wait, daemon=True).start()
     return future
+
+
+def _environment() -> dict[str, str]:
+    """This environment, with the folder this ``pmirl`` was imported from first on
+    ``PYTHONPATH``: the child runs the same code (a source tree on ``sys.path``, say)."""
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+    return env
 
 
 def _serve() -> None:

@@ -487,18 +487,19 @@ def _figures(names, fields, trials, fits, out, advance) -> tuple[dict, dict]:
 
 @dataclass(frozen=True)
 class _Lanes:
-    """The demo's three independent lanes of work after the data, run at the same time in
-    threads (:func:`pmirl.fitting.pool.thread_map`; ``PMIRL_THREADS=1``: one after the other):
+    """The demo's three independent lanes of work after the data, run at the same time
+    (:meth:`run`; ``PMIRL_THREADS=1``: one after the other):
 
     1. the pooled fits and their evaluation, then the figures drawn from those fits
        (:data:`FIGURES`);
     2. the figures that fit on their own: :data:`OTHER_FIGURES`;
-    3. the hierarchical fit.
+    3. the hierarchical fit, in a process of its own (:func:`pmirl._spawn.spawned`).
 
     Each step has its own seeds and no step reads another's results across the lanes, so the
-    results do not depend on the threads (tested). XLA runs without Python's lock: one lane's
-    compilations and fits overlap the others' Python (the walks, the plots). The lanes run in
-    threads only with L-BFGS (CMA-ES with restarts reseeds NumPy's global generator).
+    results do not depend on where they run (tested). Lanes 1 and 2 share this process in two
+    threads (:func:`pmirl.fitting.pool.thread_map`): XLA runs without Python's lock, so one
+    lane's compilations and fits overlap the other's Python (the walks, the plots); they run
+    in threads only with L-BFGS (CMA-ES with restarts reseeds NumPy's global generator).
     """
 
     settings: dict
