@@ -225,3 +225,57 @@ def test_map_units_runs_one_unit_after_another_by_default():
         return threading.get_ident()
 
     assert set(map_units(unit, {"a": 1, "b": 2}).values()) == {threading.get_ident()}
+
+
+def test_map_units_in_processes_equals_one_process_and_advances_every_step():
+    """processes=2: half the units in a started process (pmirl._spawn), the same results in
+    the units' order, every unit's progress steps counted."""
+    jobs = make_jobs("lbfgs")
+    serial = map_units(run_fit_job, jobs, seed=5)
+    ticks = []
+    costs = {k: 1.0 + k[2] for k in jobs}  # uneven: the shares are balanced by cost
+    split = map_units(
+        run_fit_job, jobs, seed=5, processes=2, costs=costs, advance=lambda n=1: ticks.append(n)
+    )
+    same(split, serial)
+    assert sum(ticks) == len(jobs)
+
+
+def test_evaluate_study_in_processes_equals_one_process():
+    from pmirl.navigation.evaluate import EvalSettings, evaluate_study
+    from pmirl.navigation.simulate import simulate_study
+
+    trials, _ = simulate_study(tasks=(2, 3), n_subjects=1, n_trials=3, seed=3, max_steps=40)
+    fast = {"n_starts": 1}
+    settings = EvalSettings(2, method="lbfgs", importance=False, options=fast, cv_options=fast)
+    here = evaluate_study(trials, settings=settings, processes=1)
+    split = evaluate_study(trials, settings=settings, processes=2)
+    assert untimed(split["tasks"]) == untimed(here["tasks"])
+
+
+def test_a_share_whose_process_dies_runs_here_with_a_warning(monkeypatch):
+    from concurrent.futures import Future
+
+    from pmirl import _spawn
+
+    def dead(*_args):
+        future = Future()
+        future.set_exception(_spawn.SpawnError("the process of unit_share exited with -9"))
+        return future
+
+    monkeypatch.setattr(_spawn, "spawned", dead)
+    jobs = make_jobs("lbfgs")
+    with pytest.warns(UserWarning, match="exited with -9; running its 3 units here"):
+        split = map_units(run_fit_job, jobs, seed=5, processes=2)
+    same(split, map_units(run_fit_job, jobs, seed=5))
+
+
+def test_shares_balance_costs_and_keep_each_share_in_order():
+    from pmirl.parallel import shares
+
+    assert shares([5.0, 1.0, 1.0, 3.0], 2) == [[0], [1, 2, 3]]
+    assert shares([1.0] * 5, 2) == [[0, 2, 4], [1, 3]]
+    assert shares([1.0, 2.0], 4) == [[1], [0]]  # no empty shares
+    assert shares([], 3) == []
+    with pytest.raises(ValueError, match="processes must be >= 1"):
+        shares([1.0], 0)

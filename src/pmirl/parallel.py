@@ -7,7 +7,8 @@ unit and returns the results in the units' order:
 - on a local cluster of ``workers`` processes, one thread each (JAX and BLAS use their own
   threads);
 - in this process, without Dask, when none is given (or ``workers=1``): the default; one
-  unit after another, or on ``threads`` threads (:func:`pmirl.fitting.pool.thread_map`).
+  unit after another, or on ``threads`` threads (:func:`pmirl.fitting.pool.thread_map`), or
+  split over ``processes`` processes (this one and started ones, :mod:`pmirl._spawn`).
 
 A command or a script chooses the cluster once for everything it runs with :func:`cluster`::
 
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import logging
 import os
+import warnings
 import zlib
 from collections.abc import Callable, Hashable, Iterator, Mapping
 from contextlib import contextmanager
@@ -163,6 +165,8 @@ def map_units(
     advance: Callable[..., None] | None = None,
     steps: Mapping[Hashable, int] | None = None,
     threads: int | None = 1,
+    processes: int = 1,
+    costs: Mapping[Hashable, float] | None = None,
 ) -> dict[Hashable, T]:
     """``{key: fn(unit, unit_seed(seed, key))}`` for every unit, in the units' order.
 
@@ -183,6 +187,14 @@ def map_units(
             1, the default: one after another. Only for units that may share a process
             (:func:`pmirl.fitting.pool.thread_safe`); on a cluster it is not used. Without
             ``steps``, ``advance()`` is called from the calling thread as each unit finishes.
+        processes: in this process, split the units over this many processes: this one and
+            ``processes - 1`` started for the call (:func:`pmirl._spawn.spawned`), each running
+            its share on ``threads`` threads. Threads of one process take turns on its
+            interpreter lock (the optimizers' Python between XLA calls); processes do not, but
+            each costs a start (~2 s: importing pmirl and JAX) and pickles its units. A
+            started process's units advance the bar when its share is done.
+        costs: with ``processes``, the units' relative costs (by key; default equal): the
+            shares are balanced by them (largest first, to the least loaded process).
 
     With none of ``client``, ``scheduler``, ``workers``: the cluster of the innermost
     :func:`cluster` block, else this process. A caller that runs its units on a cluster
@@ -196,11 +208,10 @@ def map_units(
         if client is None:
             workers = 1
     if client is None and scheduler is None and workers == 1:
-        pairs = list(zip(keys, seeds, strict=True))
-        if steps is None:
-            done = thread_map(lambda ks: fn(units[ks[0]], ks[1]), pairs, threads, advance)
-        else:
-            done = thread_map(lambda ks: fn(units[ks[0]], ks[1], advance), pairs, threads)
+        items = [(units[k], s) for k, s in zip(keys, seeds, strict=True)]
+        unit_steps = [1 if steps is None else steps[k] for k in keys]
+        weights = [1.0 if costs is None else float(costs[k]) for k in keys]
+        done = _in_processes(fn, items, unit_steps, weights, processes, threads, advance, steps)
         return dict(zip(keys, done, strict=True))
     with dask_client(client, scheduler, workers) as dask:
         futures = dask.map(fn, [units[k] for k in keys], seeds, pure=False)
@@ -209,6 +220,59 @@ def map_units(
             advance(1 if steps is None else steps[key_of[done.key]])
         results = dask.gather(futures)
     return dict(zip(keys, results, strict=True))
+
+
+def shares(costs: list[float], n: int) -> list[list[int]]:
+    """Indices of ``costs`` in ``n`` shares of about equal total cost: largest first, each to
+    the least loaded share (ties: the first); each share in its indices' order."""
+    if n < 1:
+        raise ValueError(f"processes must be >= 1, got {n}")
+    load, out = [0.0] * n, [[] for _ in range(n)]
+    for i in sorted(range(len(costs)), key=lambda i: (-costs[i], i)):
+        j = load.index(min(load))
+        out[j].append(i)
+        load[j] += costs[i]
+    return [sorted(share) for share in out if share]
+
+
+@single_threaded_blas
+def unit_share(fn: Callable, items: list[tuple], threads: int | None, with_progress: bool):
+    """``[fn(unit, seed) for unit, seed in items]`` on ``threads`` threads (a started
+    process's share of :func:`map_units`; ``with_progress``: ``fn`` takes a progress callback,
+    here :func:`no_progress`)."""
+    if with_progress:
+        return thread_map(lambda item: fn(item[0], item[1], no_progress), items, threads)
+    return thread_map(lambda item: fn(*item), items, threads)
+
+
+def _in_processes(fn, items, unit_steps, costs, processes, threads, advance, steps) -> list:
+    """:func:`map_units` in this process and ``processes - 1`` started ones (:func:`shares`);
+    results in the items' order."""
+    from pmirl._spawn import SpawnError, spawned
+
+    groups = shares(costs, min(int(processes), max(len(items), 1))) if items else []
+    started = [
+        (group, spawned(unit_share, fn, [items[i] for i in group], threads, steps is not None))
+        for group in groups[1:]
+    ]
+    results: list = [None] * len(items)
+    here = groups[0] if groups else []
+    if steps is None:
+        done = thread_map(lambda i: fn(*items[i]), here, threads, advance)
+    else:
+        done = thread_map(lambda i: fn(items[i][0], items[i][1], advance), here, threads)
+    for i, result in zip(here, done, strict=True):
+        results[i] = result
+    for group, future in started:
+        try:
+            done = future.result()
+        except SpawnError as error:  # the process died: its share runs here
+            warnings.warn(f"{error}; running its {len(group)} units here", stacklevel=3)
+            done = unit_share(fn, [items[i] for i in group], threads, steps is not None)
+        for i, result in zip(group, done, strict=True):
+            results[i] = result
+        advance(sum(unit_steps[i] for i in group))
+    return results
 
 
 @dataclass(frozen=True)

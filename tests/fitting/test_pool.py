@@ -132,3 +132,16 @@ def test_objective_calls_from_threads_agree():
     for (v1, g1), (v2, g2) in zip(serial, threaded, strict=True):
         assert v1 == v2
         assert np.array_equal(g1, g2)
+
+
+def test_default_processes_from_environment_and_size():
+    from pmirl.fitting.pool import PROCESSES_ENV, default_processes
+
+    assert default_processes(4, large=False, environ={}) == 1
+    assert default_processes(4, large=True, environ={THREADS_ENV: "3"}) == 3
+    assert default_processes(2, large=True, environ={THREADS_ENV: "3"}) == 2  # at most the units
+    assert default_processes(4, large=True, environ={THREADS_ENV: "1"}) == 1
+    assert default_processes(4, large=False, environ={PROCESSES_ENV: "2"}) == 2
+    for bad in ("0", "two"):
+        with pytest.raises(ValueError, match=PROCESSES_ENV):
+            default_processes(4, large=True, environ={PROCESSES_ENV: bad})

@@ -14,7 +14,10 @@ BLAS is held at one thread for the whole pool (:func:`pmirl._threads.single_thre
 L-BFGS-B's inner loop 300 times slower (measured).
 
 The number of threads: ``PMIRL_THREADS`` (an integer; 1: one fit after another in the calling
-thread), else the cores this process may use.
+thread), else the cores this process may use. Threads still take turns on the interpreter lock
+for the optimizers' Python between XLA calls: units large enough to pay for a process's start
+run in processes instead (:func:`default_processes`, ``PMIRL_PROCESSES``;
+:func:`pmirl.parallel.map_units`).
 """
 
 from __future__ import annotations
@@ -31,23 +34,43 @@ R = TypeVar("R")
 
 THREADS_ENV = "PMIRL_THREADS"
 """Environment variable: threads for independent fits (1: serial)."""
+PROCESSES_ENV = "PMIRL_PROCESSES"
+"""Environment variable: processes for a study's large units (:func:`default_processes`)."""
+
+
+def _count(name: str, environ) -> int | None:
+    """The whole number >= 1 in ``environ[name]``, or None where it is unset or blank."""
+    value = environ.get(name)
+    if value is None or not value.strip():
+        return None
+    try:
+        count = int(value)
+    except ValueError:
+        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}") from None
+    if count < 1:
+        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+    return count
 
 
 def default_threads(environ=os.environ) -> int:
     """``PMIRL_THREADS`` if set, else the number of cores this process may run on."""
-    value = environ.get(THREADS_ENV)
-    if value is not None and value.strip():
-        try:
-            threads = int(value)
-        except ValueError:
-            raise ValueError(f"{THREADS_ENV} must be a whole number >= 1, got {value!r}") from None
-        if threads < 1:
-            raise ValueError(f"{THREADS_ENV} must be a whole number >= 1, got {value!r}")
+    threads = _count(THREADS_ENV, environ)
+    if threads is not None:
         return threads
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def default_processes(n_units: int, large: bool, environ=os.environ) -> int:
+    """Processes for ``n_units`` independent units: ``PMIRL_PROCESSES`` if set, else the cores
+    (:func:`default_threads`, so ``PMIRL_THREADS=1`` keeps everything in one thread) where the
+    work is ``large`` (a process costs ~2 s to start), else 1; at most ``n_units``."""
+    processes = _count(PROCESSES_ENV, environ)
+    if processes is None:
+        processes = default_threads(environ) if large else 1
+    return max(1, min(processes, n_units))
 
 
 def thread_safe(method: str, restarts: int = 0) -> bool:

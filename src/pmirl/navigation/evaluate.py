@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from pmirl.data.trial import Trial
-from pmirl.fitting.pool import thread_map, thread_safe
+from pmirl.fitting.pool import default_processes, thread_map, thread_safe
 from pmirl.metrics import angular_difference_deg
 from pmirl.model import ModularModel
 from pmirl.navigation.agents import RandomAgent, ReflexAgent
@@ -466,6 +466,12 @@ def n_fits(n_tasks: int, n_modules: int, settings: EvalSettings | None = None) -
 # ----- a study -----------------------------------------------------------------------------
 
 
+PROCESS_MIN_SAMPLES = 5_000
+"""Studies with fewer samples than this evaluate their tasks in one process by default: a
+started process costs ~2 s (importing pmirl and JAX), about what a task of 1,000 decisions
+takes (:func:`evaluate_study`)."""
+
+
 def evaluate_study(
     trials: Sequence[Trial],
     task: int | Iterable[int] | None = None,
@@ -475,6 +481,7 @@ def evaluate_study(
     progress: bool = False,
     scheduler: str | None = None,
     workers: int | None = None,
+    processes: int | None = None,
 ) -> dict:
     """Evaluate the modular, Reflex and random agents per task, pooled over subjects.
 
@@ -491,6 +498,11 @@ def evaluate_study(
             neither: the cluster of an enclosing :func:`pmirl.parallel.cluster` block, else
             in threads of this process (one after another where a fit may not share it,
             :func:`pmirl.fitting.pool.thread_safe`). The results are the same either way.
+        processes: in this process's place, the tasks run in this many processes
+            (:func:`pmirl.parallel.map_units`; their costs: their samples); None:
+            ``PMIRL_PROCESSES``, else the cores for a study of at least
+            :data:`PROCESS_MIN_SAMPLES` samples, else 1
+            (:func:`pmirl.fitting.pool.default_processes`). The results are the same.
 
     Returns:
         A JSON-ready dict: ``settings``, ``tasks`` (task -> :func:`evaluate_decisions` result
@@ -503,6 +515,9 @@ def evaluate_study(
     start = time.perf_counter()
     units = {t: ([tr for tr in trials if tr.task == t], config, model, settings) for t in tasks}
     steps = dict.fromkeys(units, settings.n_fits(1, len(model.modules)))
+    costs = {t: sum(tr.n_samples for tr in unit[0]) for t, unit in units.items()}
+    if processes is None:
+        processes = default_processes(len(units), sum(costs.values()) >= PROCESS_MIN_SAMPLES)
     with progress_bar(sum(steps.values()), "evaluating", enabled=progress) as advance:
         done = map_units(
             _evaluate_task,
@@ -512,6 +527,8 @@ def evaluate_study(
             advance=advance,
             steps=steps,
             threads=_threads(settings),
+            processes=processes if _threads(settings) is None else 1,
+            costs=costs,
         )
     results = {str(t): result for t, result in done.items()}
     out = {
