@@ -211,3 +211,16 @@ def test_table_mutated_files_long(seed, which, data):
 )
 def test_vr_walking_known_bad_files(content):
     _check_vr_bytes(content)
+
+
+def test_vr_walking_huge_coordinate_is_an_error_naming_the_line(tmp_path):
+    """A finite coordinate of 1e308 m overflowed the objects' millimetre keys (an
+    OverflowError found by the mutation test); it is refused with the file and line."""
+    (file,) = write_vr_walking([_vr_trial(3)], tmp_path)
+    lines = file.read_text().splitlines()
+    fields = lines[2].split("#")
+    fields[2] = "1e308,0.5;" + fields[2]  # a target at x = 1e308
+    lines[2] = "#".join(fields)
+    file.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=rf"{file}:3: '1e308' in targets is beyond 1e\+12 m"):
+        read_trials(file, **NO_CUT)

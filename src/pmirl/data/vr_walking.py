@@ -98,11 +98,23 @@ def _number(text: str, where: str, what: str, allow_nan: bool = False) -> float:
     return value
 
 
+MAX_COORDINATE_M = 1e12
+"""Coordinates beyond this (in metres) are refused: not a position in any room, and objects'
+identities (:func:`_key`, in millimetres) overflow near 1e305."""
+
+
+def _coordinate(text: str, where: str, what: str) -> float:
+    value = _number(text, where, what)
+    if abs(value) > MAX_COORDINATE_M:
+        raise ValueError(f"{where}: {text!r} in {what} is beyond {MAX_COORDINATE_M:g} m")
+    return value
+
+
 def _point(text: str, where: str, what: str) -> Point:
     parts = text.split(",")
     if len(parts) != 2:
         raise ValueError(f"{where}: expected 'x,z' in {what}, got {text!r}")
-    return (_number(parts[0], where, what), _number(parts[1], where, what))
+    return (_coordinate(parts[0], where, what), _coordinate(parts[1], where, what))
 
 
 def _points(text: str, where: str, what: str) -> list[Point]:
@@ -173,7 +185,9 @@ def _parse_rows(path: Path) -> _Rows:
         agent = fields[1].split(",")
         if len(agent) != 3:
             raise ValueError(f"{where}: expected 'x,z,angle' for the agent, got {fields[1]!r}")
-        position.append((_number(agent[0], where, "agent x"), _number(agent[1], where, "agent z")))
+        position.append(
+            (_coordinate(agent[0], where, "agent x"), _coordinate(agent[1], where, "agent z"))
+        )
         heading.append(_number(agent[2], where, "agent angle", allow_nan=number <= 2))
         targets.append(listed(fields[2], where, "targets", _points))
         obstacles.append(listed(fields[3], where, "obstacles", _points))
