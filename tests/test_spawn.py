@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -46,3 +47,29 @@ def test_the_process_imports_this_pmirl():
     import pmirl
 
     assert spawned(eval, "__import__('pmirl').__file__").result(timeout=60) == pmirl.__file__
+
+
+def test_the_process_ends_with_its_caller(tmp_path):
+    """A caller that exits without waiting (interrupted, failed) leaves no process behind."""
+    pid_file = tmp_path / "pid"
+    child_code = (
+        f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(600)"
+    )
+    script = tmp_path / "script.py"
+    script.write_text(
+        "import os, time\n"
+        "from pmirl._spawn import spawned\n"
+        f"spawned(exec, {child_code!r})\n"
+        f"while not os.path.exists({str(pid_file)!r}) or not open({str(pid_file)!r}).read():\n"
+        "    time.sleep(0.2)\n"
+    )
+    subprocess.run([sys.executable, str(script)], timeout=120, check=True)
+    child = int(pid_file.read_text())
+    for _ in range(50):  # the child notices within about a second
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    os.kill(child, 9)
+    raise AssertionError("the started process outlived its caller")

@@ -10,7 +10,7 @@ output. Unlike :mod:`multiprocessing`'s ``spawn``, it does not import the caller
 again, so a script without an ``if __name__ == "__main__"`` guard is safe; ``fork`` is unsafe
 once JAX has started its threads. The process inherits the environment (``PMIRL_JAX_CACHE``
 and the like; this ``pmirl``'s folder first on ``PYTHONPATH``) and the standard error stream;
-what the function prints goes to standard error.
+what the function prints goes to standard error. It exits when the caller's process ends.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import os
 import pickle
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
@@ -78,8 +79,17 @@ def _environment() -> dict[str, str]:
     return env
 
 
+def _orphaned(parent: int, interval_s: float = 1.0) -> None:
+    """Exit when the process that started this one has gone (interrupted, or failed before it
+    waited for the result): a started fit must not run on alone."""
+    while os.getppid() == parent:
+        time.sleep(interval_s)
+    os._exit(1)
+
+
 def _serve() -> None:
     """The child's side: read ``(fn, args)``, run it, write ``(ok, result or exception)``."""
+    Thread(target=_orphaned, args=(os.getppid(),), daemon=True).start()
     fn, args = pickle.loads(sys.stdin.buffer.read())
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # prints go to standard error
