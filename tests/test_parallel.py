@@ -238,7 +238,7 @@ def test_map_units_in_processes_equals_one_process_and_advances_every_step():
         run_fit_job, jobs, seed=5, processes=2, costs=costs, advance=lambda n=1: ticks.append(n)
     )
     same(split, serial)
-    assert sum(ticks) == len(jobs)
+    assert ticks == [1] * len(jobs)  # the started share's units too, one by one as they end
 
 
 def test_evaluate_study_in_processes_equals_one_process():
@@ -258,7 +258,7 @@ def test_a_share_whose_process_dies_runs_here_with_a_warning(monkeypatch):
 
     from pmirl import _spawn
 
-    def dead(*_args):
+    def dead(*_args, **_kwargs):
         future = Future()
         future.set_exception(_spawn.SpawnError("the process of unit_share exited with -9"))
         return future

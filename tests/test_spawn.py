@@ -73,3 +73,12 @@ def test_the_process_ends_with_its_caller(tmp_path):
         time.sleep(0.1)
     os.kill(child, 9)
     raise AssertionError("the started process outlived its caller")
+
+
+def test_progress_reported_in_the_process_reaches_the_caller():
+    from pmirl.parallel import unit_share
+
+    ticks = []
+    future = spawned(unit_share, divmod, [(17, 5), (9, 2)], 1, False, progress=ticks.append)
+    assert future.result(timeout=60) == [(3, 2), (4, 1)]
+    assert ticks == [1, 1]  # one step per unit (pmirl._spawn.report_progress)

@@ -6,9 +6,10 @@ needs no shared state runs instead in a process of its own, on its own core.
 
 The process is ``python -m pmirl._spawn``: it reads the pickled function and arguments from
 its standard input and writes the pickled result (or the exception raised) to its standard
-output. Unlike :mod:`multiprocessing`'s ``spawn``, it does not import the caller's main module
-again, so a script without an ``if __name__ == "__main__"`` guard is safe; ``fork`` is unsafe
-once JAX has started its threads. The process inherits the environment (``PMIRL_JAX_CACHE``
+output, after any progress it reports (:func:`report_progress`), in frames. Unlike
+:mod:`multiprocessing`'s ``spawn``, it does not import the caller's main module again, so a
+script without an ``if __name__ == "__main__"`` guard is safe; ``fork`` is unsafe once JAX has
+started its threads. The process inherits the environment (``PMIRL_JAX_CACHE``
 and the like; this ``pmirl``'s folder first on ``PYTHONPATH``) and the standard error stream;
 what the function prints goes to standard error. It exits when the caller's process ends.
 """
@@ -23,19 +24,21 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
-from threading import Thread
+from threading import Lock, Thread
 
 
 class SpawnError(ChildProcessError):
     """The process ended without a result (it crashed or could not start)."""
 
 
-def spawned(fn: Callable, *args) -> Future:
+def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) -> Future:
     """``fn(*args)`` started in a new process; its :class:`~concurrent.futures.Future`.
 
     ``fn`` must be importable (a module-level function) and its arguments picklable. The
     future's ``result()`` returns what ``fn`` returned or raises what it raised, or
-    :class:`SpawnError` when the process ended without a result.
+    :class:`SpawnError` when the process ended without a result. ``progress(n)`` is called
+    (from a thread of this process) each time the call reports ``n`` steps done with
+    :func:`report_progress`.
     """
     payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
     future: Future = Future()
@@ -51,14 +54,23 @@ def spawned(fn: Callable, *args) -> Future:
         return future
 
     def wait() -> None:
-        out, _ = process.communicate(payload)
         try:
-            ok, value = pickle.loads(out)
+            process.stdin.write(payload)
+            process.stdin.close()
+        except OSError:  # it died before reading the call: no result, said below
+            pass
+        reply = None
+        for tag, body in _frames(process.stdout):
+            if tag == _PROGRESS and progress is not None:
+                progress(int(body))
+            elif tag == _RESULT:
+                reply = body
+        process.wait()
+        try:
+            ok, value = pickle.loads(reply)
         except Exception:  # noqa: BLE001 - no result at all: say how the process ended
             future.set_exception(
-                SpawnError(
-                    f"the process running {fn.__qualname__} exited with {process.returncode}"
-                )
+                SpawnError(f"the process of {fn.__qualname__} exited with {process.returncode}")
             )
             return
         if ok:
@@ -68,6 +80,34 @@ def spawned(fn: Callable, *args) -> Future:
 
     Thread(target=wait, daemon=True).start()
     return future
+
+
+_PROGRESS, _RESULT = b"P", b"R"
+"""The child's frames on its standard output: a tag, the body's length (8 bytes), the body."""
+_reply: dict = {"out": None, "lock": Lock()}
+
+
+def _frames(stream):
+    """The ``(tag, body)`` frames of ``stream`` until it ends (or a frame is cut short)."""
+    while True:
+        head = stream.read(9)
+        if len(head) < 9:
+            return
+        body = stream.read(int.from_bytes(head[1:], "little"))
+        yield head[:1], body
+
+
+def _send(tag: bytes, body: bytes) -> None:
+    with _reply["lock"]:
+        _reply["out"].write(tag + len(body).to_bytes(8, "little") + body)
+        _reply["out"].flush()
+
+
+def report_progress(n: int = 1) -> None:
+    """In a started process, tell the caller that ``n`` more steps are done (its ``progress``
+    callback); anywhere else, nothing."""
+    if _reply["out"] is not None:
+        _send(_PROGRESS, str(int(n)).encode())
 
 
 def _environment() -> dict[str, str]:
@@ -88,10 +128,10 @@ def _orphaned(parent: int, interval_s: float = 1.0) -> None:
 
 
 def _serve() -> None:
-    """The child's side: read ``(fn, args)``, run it, write ``(ok, result or exception)``."""
+    """The child's side: read ``(fn, args)``, run it, send ``(ok, result or exception)``."""
     Thread(target=_orphaned, args=(os.getppid(),), daemon=True).start()
     fn, args = pickle.loads(sys.stdin.buffer.read())
-    out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    _reply["out"] = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # prints go to standard error
     try:
         reply = (True, fn(*args))
@@ -101,9 +141,11 @@ def _serve() -> None:
         data = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as error:  # noqa: BLE001 - an unpicklable result or exception
         data = pickle.dumps((False, SpawnError(f"result not picklable: {error!r}")))
-    out.write(data)
-    out.close()
+    _send(_RESULT, data)
+    _reply["out"].close()
 
 
-if __name__ == "__main__":
-    _serve()
+if __name__ == "__main__":  # run as pmirl._spawn, not __main__: report_progress shares its state
+    from pmirl._spawn import _serve as serve
+
+    serve()

@@ -236,42 +236,53 @@ def shares(costs: list[float], n: int) -> list[list[int]]:
 
 
 @single_threaded_blas
-def unit_share(fn: Callable, items: list[tuple], threads: int | None, with_progress: bool):
-    """``[fn(unit, seed) for unit, seed in items]`` on ``threads`` threads (a started
-    process's share of :func:`map_units`; ``with_progress``: ``fn`` takes a progress callback,
-    here :func:`no_progress`)."""
-    if with_progress:
-        return thread_map(lambda item: fn(item[0], item[1], no_progress), items, threads)
-    return thread_map(lambda item: fn(*item), items, threads)
+def unit_share(fn: Callable, items: list[tuple], threads: int | None, with_steps: bool):
+    """``[fn(unit, seed) for unit, seed in items]`` on ``threads`` threads: a started
+    process's share of :func:`map_units`. Its progress goes to the caller
+    (:func:`pmirl._spawn.report_progress`): ``with_steps``, ``fn`` reports its own steps
+    (``fn(unit, seed, advance)``), else one step per unit."""
+    from pmirl._spawn import report_progress
+
+    if with_steps:
+        return thread_map(lambda item: fn(item[0], item[1], report_progress), items, threads)
+    return thread_map(lambda item: fn(*item), items, threads, report_progress)
 
 
 def _in_processes(fn, items, unit_steps, costs, processes, threads, advance, steps) -> list:
     """:func:`map_units` in this process and ``processes - 1`` started ones (:func:`shares`);
-    results in the items' order."""
+    results in the items' order. A started share's progress reaches ``advance`` as it goes."""
     from pmirl._spawn import SpawnError, spawned
 
     groups = shares(costs, min(int(processes), max(len(items), 1))) if items else []
-    started = [
-        (group, spawned(unit_share, fn, [items[i] for i in group], threads, steps is not None))
-        for group in groups[1:]
-    ]
+    with_steps = steps is not None
+    started = []
+    for group in groups[1:]:
+        reported = [0]  # what the share's process reported, for a share run here after all
+
+        def progress(n: int, reported=reported) -> None:
+            reported[0] += n
+            advance(n)
+
+        share = [items[i] for i in group]
+        future = spawned(unit_share, fn, share, threads, with_steps, progress=progress)
+        started.append((group, future, reported))
     results: list = [None] * len(items)
     here = groups[0] if groups else []
-    if steps is None:
-        done = thread_map(lambda i: fn(*items[i]), here, threads, advance)
-    else:
+    if with_steps:
         done = thread_map(lambda i: fn(items[i][0], items[i][1], advance), here, threads)
+    else:
+        done = thread_map(lambda i: fn(*items[i]), here, threads, advance)
     for i, result in zip(here, done, strict=True):
         results[i] = result
-    for group, future in started:
+    for group, future, reported in started:
         try:
             done = future.result()
         except SpawnError as error:  # the process died: its share runs here
             warnings.warn(f"{error}; running its {len(group)} units here", stacklevel=3)
-            done = unit_share(fn, [items[i] for i in group], threads, steps is not None)
+            done = unit_share(fn, [items[i] for i in group], threads, with_steps)
+            advance(max(0, sum(unit_steps[i] for i in group) - reported[0]))
         for i, result in zip(group, done, strict=True):
             results[i] = result
-        advance(sum(unit_steps[i] for i in group))
     return results
 
 
