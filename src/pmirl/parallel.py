@@ -192,7 +192,7 @@ def map_units(
             its share on ``threads`` threads. Threads of one process take turns on its
             interpreter lock (the optimizers' Python between XLA calls); processes do not, but
             each costs a start (~2 s: importing pmirl and JAX) and pickles its units. A
-            started process's units advance the bar when its share is done.
+            started process's units advance the bar as they finish, as here.
         costs: with ``processes``, the units' relative costs (by key; default equal): the
             shares are balanced by them (largest first, to the least loaded process).
 
