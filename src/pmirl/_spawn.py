@@ -4,14 +4,15 @@ Threads of one process share its interpreter lock: work that is mostly Python (t
 sampler, walking agents, drawing figures) in two threads takes turns on one core. A call that
 needs no shared state runs instead in a process of its own, on its own core.
 
-The process is ``python -m pmirl._spawn``: it reads the pickled function and arguments from
-its standard input and writes the pickled result (or the exception raised) to its standard
-output, after any progress it reports (:func:`report_progress`), in frames. Unlike
-:mod:`multiprocessing`'s ``spawn``, it does not import the caller's main module again, so a
-script without an ``if __name__ == "__main__"`` guard is safe; ``fork`` is unsafe once JAX has
-started its threads. The process inherits the environment (``PMIRL_JAX_CACHE``
-and the like; this ``pmirl``'s folder first on ``PYTHONPATH``) and the standard error stream;
-what the function prints goes to standard error. It exits when the caller's process ends.
+The process is a new interpreter running :func:`_serve` (:data:`_BOOT`): it reads the
+pickled function and arguments from its standard input and writes the pickled result (or the
+exception raised) to its standard output, after any progress it reports
+(:func:`report_progress`), in frames. Unlike :mod:`multiprocessing`'s ``spawn``, it does not
+import the caller's main module again, so a script without an ``if __name__ == "__main__"``
+guard is safe; ``fork`` is unsafe once JAX has started its threads. The process inherits the
+environment (``PMIRL_JAX_CACHE`` and the like) and the standard error stream, and imports this
+``pmirl``; what the function prints goes to standard error. It exits when the caller's process
+ends.
 """
 
 from __future__ import annotations
@@ -44,10 +45,9 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
     future: Future = Future()
     try:
         process = subprocess.Popen(
-            [sys.executable, "-m", "pmirl._spawn"],
+            [sys.executable, "-c", _BOOT, str(Path(__file__).resolve().parent.parent)],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
-            env=_environment(),
         )
     except OSError as error:
         future.set_exception(SpawnError(f"could not start {sys.executable}: {error}"))
@@ -110,13 +110,16 @@ def report_progress(n: int = 1) -> None:
         _send(_PROGRESS, str(int(n)).encode())
 
 
-def _environment() -> dict[str, str]:
-    """This environment, with the folder this ``pmirl`` was imported from first on
-    ``PYTHONPATH``: the child runs the same code (a source tree on ``sys.path``, say)."""
-    root = str(Path(__file__).resolve().parent.parent)
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
-    return env
+_BOOT = (
+    "import sys\n"
+    "if sys.argv[1] not in sys.path:\n"
+    "    sys.path.insert(0, sys.argv[1])\n"
+    "from pmirl._spawn import _serve\n"
+    "_serve()\n"
+)
+"""The child's program: this ``pmirl``'s folder (``argv[1]``) on its path where it is not
+already (a source tree the caller put on ``sys.path``, say; an installed pmirl is found as
+usual, so site-packages never moves before the standard library), then :func:`_serve`."""
 
 
 def _orphaned(parent: int, interval_s: float = 1.0) -> None:
@@ -143,9 +146,3 @@ def _serve() -> None:
         data = pickle.dumps((False, SpawnError(f"result not picklable: {error!r}")))
     _send(_RESULT, data)
     _reply["out"].close()
-
-
-if __name__ == "__main__":  # run as pmirl._spawn, not __main__: report_progress shares its state
-    from pmirl._spawn import _serve as serve
-
-    serve()
