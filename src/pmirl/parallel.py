@@ -236,16 +236,22 @@ def shares(costs: list[float], n: int) -> list[list[int]]:
 
 
 @single_threaded_blas
-def unit_share(fn: Callable, items: list[tuple], threads: int | None, with_steps: bool):
-    """``[fn(unit, seed) for unit, seed in items]`` on ``threads`` threads: a started
-    process's share of :func:`map_units`. Its progress goes to the caller
-    (:func:`pmirl._spawn.report_progress`): ``with_steps``, ``fn`` reports its own steps
-    (``fn(unit, seed, advance)``), else one step per unit."""
-    from pmirl._spawn import report_progress
-
+def unit_share(
+    fn: Callable,
+    items: list[tuple],
+    threads: int | None,
+    with_steps: bool,
+    advance: Callable[..., None] | None = None,
+) -> list:
+    """``[fn(unit, seed) for unit, seed in items]`` on ``threads`` threads: one share of
+    :func:`map_units`, here or in a started process. ``with_steps``: ``fn`` reports its own
+    steps (``fn(unit, seed, advance)``), else ``advance()`` once per unit; ``advance``
+    defaults to :func:`pmirl._spawn.report_progress` (to the caller of a started process)."""
+    if advance is None:
+        from pmirl._spawn import report_progress as advance
     if with_steps:
-        return thread_map(lambda item: fn(item[0], item[1], report_progress), items, threads)
-    return thread_map(lambda item: fn(*item), items, threads, report_progress)
+        return thread_map(lambda item: fn(item[0], item[1], advance), items, threads)
+    return thread_map(lambda item: fn(*item), items, threads, advance)
 
 
 def _in_processes(fn, items, unit_steps, costs, processes, threads, advance, steps) -> list:
@@ -253,7 +259,7 @@ def _in_processes(fn, items, unit_steps, costs, processes, threads, advance, ste
     results in the items' order. A started share's progress reaches ``advance`` as it goes."""
     from pmirl._spawn import SpawnError, spawned
 
-    groups = shares(costs, min(int(processes), max(len(items), 1))) if items else []
+    groups = shares(costs, min(int(processes), max(len(items), 1))) if items else [[]]
     with_steps = steps is not None
     started = []
     for group in groups[1:]:
@@ -267,11 +273,8 @@ def _in_processes(fn, items, unit_steps, costs, processes, threads, advance, ste
         future = spawned(unit_share, fn, share, threads, with_steps, progress=progress)
         started.append((group, future, reported))
     results: list = [None] * len(items)
-    here = groups[0] if groups else []
-    if with_steps:
-        done = thread_map(lambda i: fn(items[i][0], items[i][1], advance), here, threads)
-    else:
-        done = thread_map(lambda i: fn(*items[i]), here, threads, advance)
+    here = groups[0]
+    done = unit_share(fn, [items[i] for i in here], threads, with_steps, advance)
     for i, result in zip(here, done, strict=True):
         results[i] = result
     for group, future, reported in started:
@@ -279,7 +282,7 @@ def _in_processes(fn, items, unit_steps, costs, processes, threads, advance, ste
             done = future.result()
         except SpawnError as error:  # the process died: its share runs here
             warnings.warn(f"{error}; running its {len(group)} units here", stacklevel=3)
-            done = unit_share(fn, [items[i] for i in group], threads, with_steps)
+            done = unit_share(fn, [items[i] for i in group], threads, with_steps, no_progress)
             advance(max(0, sum(unit_steps[i] for i in group) - reported[0]))
         for i, result in zip(group, done, strict=True):
             results[i] = result

@@ -529,18 +529,16 @@ class _Lanes:
         names = OTHER_FIGURES if self.settings["other_figures"] else ()
         return _figures(names, self.fields, self.trials, None, self.out, self.advance)
 
+    def _posterior_args(self) -> tuple:
+        """The arguments of :func:`demo_posterior` (here or in another process)."""
+        s = self.settings
+        return self.trials, self.truth, list(self.folds), self.out, s["quick"], s["seed"]
+
     def hierarchical(self) -> tuple:
         """Lane 3: ``(hierarchical, timings)``."""
         self.advance(0, description="hierarchical Bayesian fit")
         tick = time.perf_counter()
-        hierarchical = demo_posterior(
-            self.trials,
-            self.truth,
-            list(self.folds),
-            self.out,
-            self.settings["quick"],
-            self.settings["seed"],
-        )
+        hierarchical = demo_posterior(*self._posterior_args())
         return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
     def spawned_hierarchical(self):
@@ -548,8 +546,7 @@ class _Lanes:
         waits for it and returns what :meth:`hierarchical` does."""
         self.advance(0, description="hierarchical Bayesian fit")
         tick = time.perf_counter()
-        args = (self.trials, self.truth, list(self.folds), self.out)
-        future = spawned(demo_posterior, *args, self.settings["quick"], self.settings["seed"])
+        future = spawned(demo_posterior, *self._posterior_args())
 
         def wait():
             try:

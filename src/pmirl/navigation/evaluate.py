@@ -516,7 +516,10 @@ def evaluate_study(
     units = {t: ([tr for tr in trials if tr.task == t], config, model, settings) for t in tasks}
     steps = dict.fromkeys(units, settings.n_fits(1, len(model.modules)))
     costs = {t: sum(tr.n_samples for tr in unit[0]) for t, unit in units.items()}
-    if processes is None:
+    threads = _threads(settings)
+    if threads is not None:  # fits that may not share a process run one after another
+        processes = 1
+    elif processes is None:
         processes = default_processes(len(units), sum(costs.values()) >= PROCESS_MIN_SAMPLES)
     with progress_bar(sum(steps.values()), "evaluating", enabled=progress) as advance:
         done = map_units(
@@ -526,8 +529,8 @@ def evaluate_study(
             workers=workers,
             advance=advance,
             steps=steps,
-            threads=_threads(settings),
-            processes=processes if _threads(settings) is None else 1,
+            threads=threads,
+            processes=processes,
             costs=costs,
         )
     results = {str(t): result for t, result in done.items()}
