@@ -190,3 +190,36 @@ def test_unit_cube_maps_onto_the_bounds_with_span_one_where_they_coincide():
     b = list(model.parameter_names).index("b.discount")
     assert span[b] == 1.0 and lo[b] == 0.5
     assert span[list(model.parameter_names).index("a.discount")] == pytest.approx(0.6)
+
+
+def _unpack_one_by_one(model: ModularModel, theta: np.ndarray):
+    """The reference: each free parameter written into its module's slot, one at a time."""
+    values = dict(zip(("reward", "discount", "radius"), model._base_arrays(), strict=True))
+    index = {m.name: i for i, m in enumerate(model.modules)}
+    for name, value in zip(model.parameter_names, theta, strict=False):
+        module, kind = name.split(".")
+        values[kind][index[module]] = value
+    return list(values.values())
+
+
+def test_unpack_equals_writing_the_parameters_one_at_a_time_on_random_thetas():
+    import jax
+    import jax.numpy as jnp
+
+    model = ModularModel(
+        (
+            Module("a", radius_bounds=(0.0, 2.0)),
+            Module("b", fixed_discount=0.5, radius_bounds=(0.1, 1.0)),
+            Module("c", fixed_reward=0.25),
+            Module("d", fixed_reward=-1.0, fixed_discount=0.9),
+        )
+    )
+    rng = np.random.default_rng(11)
+    unpack = jax.jit(lambda t: model.unpack(t)[:3])
+    for _ in range(20):
+        lo, hi = model.bounds.T
+        theta = rng.uniform(lo, hi)
+        expected = _unpack_one_by_one(model, theta)
+        for got in (model.unpack(theta)[:3], model.unpack(jnp.asarray(theta))[:3], unpack(theta)):
+            for a, b in zip(got, expected, strict=True):
+                np.testing.assert_array_equal(np.asarray(a), b)
