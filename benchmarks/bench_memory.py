@@ -35,7 +35,7 @@ def kib(field):
         if line.startswith(field):
             return int(line.split()[1]) * 1024
 
-n, iterations, dtype = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+n, iterations, dtype, layout = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
 model = ModularModel(tuple(Module(f"m{i}", discount_bounds=(0.1, 0.9)) for i in range(3)),
                      estimate_eta=True)
 small = np.random.default_rng(1)
@@ -51,11 +51,13 @@ demos = Demonstrations(features, rng.integers(0, 7, n))
 size = features.distance.nbytes + features.present.nbytes
 built = kib("VmRSS")  # the features, and what making them left in the allocator
 open("/proc/self/clear_refs", "w").write("5")
-objective = Objective(model, demos, dtype=dtype)
+objective = Objective(model, demos, dtype=dtype, layout=layout)
+assert objective.layout == layout
 layout = kib("VmHWM")
 result = fit_lbfgs(objective, n_starts=1, max_iterations=iterations)
 peak = kib("VmHWM")
-fields = (dtype, size, peak - baseline, result.n_evaluations, built - baseline, layout - built)
+fields = (f"{dtype} {objective.layout}", size, peak - baseline, result.n_evaluations,
+          built - baseline, layout - built)
 print(",".join(map(str, fields)))
 """
 
@@ -69,13 +71,21 @@ def main() -> None:
         sys.exit("needs Linux's /proc/self/clear_refs to reset the peak resident set")
     print(f"{args.decisions} decisions x 7 actions x 3 modules, L-BFGS, {args.iterations} its")
     print(
-        f"{'dtype':>8} | {'features MB':>11} | {'peak MB':>8} | peak / features | "
+        f"{'dtype, layout':>14} | {'features MB':>11} | {'peak MB':>8} | peak / features | "
         f"{'left by making them':>19} | {'layout':>6} | fit's own peak / features"
     )
-    for dtype in ("float64", "float32"):
+    for dtype, layout in (("float64", "copy"), ("float64", "shared"), ("float32", "copy")):
         out = (
             subprocess.run(
-                [sys.executable, "-c", PROBE, str(args.decisions), str(args.iterations), dtype],
+                [
+                    sys.executable,
+                    "-c",
+                    PROBE,
+                    str(args.decisions),
+                    str(args.iterations),
+                    dtype,
+                    layout,
+                ],
                 capture_output=True,
                 text=True,
                 check=True,
@@ -83,10 +93,10 @@ def main() -> None:
             .stdout.strip()
             .splitlines()[-1]
         )
-        _, size, peak, _, built, layout = (int(v) if v.isdigit() else v for v in out.split(","))
+        dtype, size, peak, _, built, layout = (int(v) if v.isdigit() else v for v in out.split(","))
         own = (peak - built + size) / size  # the features at their size, without the slack
         print(
-            f"{dtype:>8} | {size / 1e6:>11.0f} | {peak / 1e6:>8.0f} | {peak / size:>14.2f}x | "
+            f"{dtype:>14} | {size / 1e6:>11.0f} | {peak / 1e6:>8.0f} | {peak / size:>14.2f}x | "
             f"{(built - size) / size:>18.2f}x | {layout / size:>5.2f}x | {own:.2f}x"
         )
 

@@ -1,4 +1,5 @@
-"""Objective speed: pmirl (float64 and float32) against a plain jit-compiled JAX function of the
+"""Objective speed: pmirl (float64 and float32; float64 also with the
+features read in place, ``layout="shared"``) against a plain jit-compiled JAX function of the
 same math and vectorised NumPy, in the same run; single and batched, value and gradient.
 
 The problem: N decisions x 7 actions x 3 modules (one instance each, 10% absent), eta fixed.
@@ -82,14 +83,16 @@ def problem(n: int, rng):
 
 
 def measure(n: int, repeats: int, rng) -> list[tuple]:
-    """Rows ``(n, mode, pmirl64, pmirl32, plain, numpy)`` in terms/s for one size."""
+    """Rows ``(n, mode, pmirl64, pmirl32, pmirl64 shared, plain, numpy)`` in terms/s."""
     model, demos, pop = problem(n, rng)
     f = demos.features
     data = tuple(jnp.asarray(a) for a in (f.distance, f.present.astype(float), demos.actions))
-    obj64, obj32 = Objective(model, demos), Objective(model, demos, dtype="float32")
+    obj64 = Objective(model, demos, layout="copy")
+    obj32 = Objective(model, demos, dtype="float32", layout="copy")
+    shared = Objective(model, demos, layout="shared")  # the features read in place
     theta = pop[0]
     expected = reference_log_likelihood(model, theta, demos)
-    for obj, tol in ((obj64, 1e-10), (obj32, 1e-6)):
+    for obj, tol in ((obj64, 1e-10), (obj32, 1e-6), (shared, 1e-10)):
         got = obj.log_likelihood(theta)
         assert abs(got - expected) <= tol * abs(expected), f"{obj.dtype}: {got} vs {expected}"
     assert abs(float(PLAIN["value"](jnp.asarray(theta), *data)) - expected) < 1e-9 * abs(expected)
@@ -108,7 +111,7 @@ def measure(n: int, repeats: int, rng) -> list[tuple]:
     terms = n * N_ACTIONS * N_MODULES
     for mode, (ours, plain, x, p) in calls.items():
         xj = jnp.asarray(x)
-        rates = [best_time(lambda o=o: ours(o), repeats) for o in (obj64, obj32)] + [
+        rates = [best_time(lambda o=o: ours(o), repeats) for o in (obj64, obj32, shared)] + [
             best_time(lambda: plain(xj, *data), repeats)
         ]
         if mode == "value":
@@ -147,18 +150,21 @@ def main() -> None:
         "mode",
         "pmirl f64",
         "pmirl f32",
+        "f64 shared",
         "plain JAX",
         "NumPy",
         "f64/JAX",
         "f32/JAX",
+        "shared/JAX",
     )
     print("terms/s (decisions x actions x modules x population per second)")
     print(" | ".join(f"{h:>14}" for h in head))
-    for n, mode, p64, p32, plain, nump in rows:
+    for n, mode, *rates in rows:
+        p64, p32, p64s, plain, _ = rates
         cells = (
             [f"{n:>14}", f"{mode:>14}"]
-            + [f"{'-' if v is None else format(v, '.3g'):>14}" for v in (p64, p32, plain, nump)]
-            + [f"{p64 / plain:>13.2f}x", f"{p32 / plain:>13.2f}x"]
+            + [f"{'-' if v is None else format(v, '.3g'):>14}" for v in rates]
+            + [f"{v / plain:>13.2f}x" for v in (p64, p32, p64s)]
         )
         print(" | ".join(cells))
 

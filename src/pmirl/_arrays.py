@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 
 def axis_length(array: str, axis: int, doc: str) -> property:
     """A read-only property: the length of axis ``axis`` of the attribute ``array``.
@@ -10,3 +12,22 @@ def axis_length(array: str, axis: int, doc: str) -> property:
     reads ``self.distance.shape[1]``.
     """
     return property(lambda self: getattr(self, array).shape[axis], doc=doc)
+
+
+ALIGNMENT = 64
+"""Bytes: XLA on the CPU reads a NumPy array in place (``jax.dlpack.from_dlpack``, no copy)
+only when its data start at a multiple of 64; NumPy's own large arrays start 16 bytes into a
+page (glibc's ``mmap`` header), so JAX would copy them."""
+
+
+def aligned(array: np.ndarray, alignment: int = ALIGNMENT) -> np.ndarray:
+    """``array`` if it is C-contiguous and starts at a multiple of ``alignment`` bytes, else a
+    C-contiguous copy that does (its bytes in a slightly larger buffer, which the copy keeps
+    alive)."""
+    if array.flags.c_contiguous and array.ctypes.data % alignment == 0:
+        return array
+    buffer = np.empty(array.nbytes + alignment, dtype=np.uint8)
+    start = -buffer.ctypes.data % alignment
+    out = buffer[start : start + array.nbytes].view(array.dtype).reshape(array.shape)
+    out[...] = array
+    return out

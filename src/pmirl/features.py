@@ -13,7 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pmirl._arrays import axis_length
+from pmirl._arrays import aligned, axis_length
+
+ALIGNED_MIN_BYTES = 1 << 20
+"""Distance arrays of at least this size are stored 64-byte aligned (:func:`pmirl._arrays.aligned`:
+a copy where they are not), so that the objective's ``layout="shared"`` reads them in place."""
 
 
 @dataclass(frozen=True)
@@ -21,7 +25,10 @@ class Features:
     """Distances from each action's outcome to each module instance.
 
     Attributes:
-        distance: ``[N, A, K]`` float64 distances (any value where the object is absent).
+        distance: ``[N, A, K]`` float64 distances (any value where the object is absent). From
+            1 MiB on, stored C-contiguous and 64-byte aligned (a copy of an array that is not),
+            which the objective may then read in place (``Objective(layout="shared")``): treat
+            it as read-only.
         present: ``[N, K]`` bool, whether object ``k`` exists at decision ``n``.
         module_of: ``[K]`` int, module index of each object, in ``range(len(module_names))``.
         module_names: names of the modules, e.g. ``("target", "obstacle", "path")``.
@@ -66,6 +73,8 @@ class Features:
             )
         if (distance[np.broadcast_to(present[:, None, :], distance.shape)] < 0).any():
             raise ValueError("distance holds negative values for present objects")
+        if distance.nbytes >= ALIGNED_MIN_BYTES:
+            distance = aligned(distance)
         object.__setattr__(self, "distance", distance)
         object.__setattr__(self, "present", present)
         object.__setattr__(self, "module_of", module_of)

@@ -14,6 +14,13 @@ permuted, nor when a constant is added to all of a decision's Q values. The layo
 
 Only the likelihood may use this layout: Q values themselves are not those of eq. 2.1 (use
 :meth:`pmirl.model.ModularModel.q_values`).
+
+The layout is a second copy of the distances, as large as the features in float64. The other
+layout, ``"shared"`` (:func:`shared`), is no copy: the objective reads the features' own
+``[N, A, K]`` array in place (on the CPU; 64-byte aligned, as :class:`pmirl.features.Features`
+stores large arrays), with the presence mask, the chosen action gathered and each module's
+objects as static columns. It holds the features once, at some cost in the speed of values
+(docs/speed.md); :func:`choose` picks it where the copy would not fit in memory.
 """
 
 from __future__ import annotations
@@ -28,6 +35,12 @@ from pmirl.features import Demonstrations, Features
 from pmirl.model import ModularModel
 
 DTYPES = ("float64", "float32")
+LAYOUTS = ("auto", "copy", "shared")
+"""``"copy"``: the re-laid-out copy (:func:`encode`); ``"shared"``: the features read in place
+(:func:`shared`); ``"auto"``: :func:`choose`."""
+SHARED_MEMORY_SHARE = 0.25
+"""``"auto"`` shares the features when the copy would take more than this share of the memory
+the system says is available (``MemAvailable``)."""
 CHUNK = 16_384
 """Largest chunk of decisions (a power of two; 16384 x 7 actions x 8 bytes = 0.9 MB a module)."""
 
@@ -150,3 +163,72 @@ def encode(
         rows = slice(min(c * block, n), min((c + 1) * block, n))
         buffer = _put(buffer, _chunk(model, demos, columns, rows, block, dtype), c)
     return buffer, jnp.asarray(w.reshape(n_chunks, block))
+
+
+def module_columns(model: ModularModel, features: Features) -> tuple[tuple[int, ...], ...]:
+    """Per module of ``model``: the columns of ``features`` (objects) it reads in place."""
+    index = {name: i for i, name in enumerate(features.module_names)}
+    _columns(model, features)  # unknown module names are an error here too
+    return tuple(
+        tuple(int(k) for k in np.flatnonzero(features.module_of == index[m.name]))
+        for m in model.modules
+    )
+
+
+def unshareable(model: ModularModel, n: int, size: int, dtype: str) -> str | None:
+    """Why the features of ``n`` decisions cannot be read in place, or None if they can."""
+    if model.rule.name != "sum":
+        return f"the combination rule {model.rule.name!r} has a layout of its own"
+    if dtype != "float64":
+        return f"the features are float64, the objective's dtype is {dtype}"
+    if size != n:
+        return f"padding {n} decisions to {size} needs a copy"
+    return None
+
+
+def available_memory() -> int | None:
+    """Bytes of memory the system says are available (Linux ``MemAvailable``), or None."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def choose(layout: str, reason: str | None, copy_bytes: int, available: int | None) -> str:
+    """The layout to use: ``"copy"`` or ``"shared"`` (``reason``: :func:`unshareable`).
+
+    ``"auto"`` shares the features when they can be shared, the computation runs on the CPU
+    (elsewhere the copy is on the device) and the copy would take more than
+    :data:`SHARED_MEMORY_SHARE` of ``available`` bytes.
+    """
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    if layout == "shared" and reason is not None:
+        raise ValueError(f"layout='shared' is not possible here: {reason}")
+    if layout != "auto":
+        return layout
+    short = available is not None and copy_bytes > SHARED_MEMORY_SHARE * available
+    on_cpu = jax.default_backend() == "cpu"
+    return "shared" if reason is None and short and on_cpu else "copy"
+
+
+def shared(demos: Demonstrations, weights: np.ndarray) -> tuple[tuple, jax.Array]:
+    """``(distance [N, A, K], present [N, K], actions [N])`` and weights ``[N]`` as device arrays.
+
+    On the CPU the distances are the features' own memory (``jax.dlpack.from_dlpack``: no copy
+    when the array is 64-byte aligned, as :class:`pmirl.features.Features` stores large ones);
+    on an accelerator they are copied to it. The presence mask, actions and weights (a
+    fraction of the distances' bytes) are copied.
+    """
+    f = demos.features
+    try:  # a read-only array cannot be exported (DLPack): then a copy
+        cpu = jax.default_backend() == "cpu"
+        distance = jax.dlpack.from_dlpack(f.distance) if cpu else jnp.asarray(f.distance)
+    except BufferError:
+        distance = jnp.asarray(f.distance)
+    data = (distance, jnp.asarray(f.present), jnp.asarray(demos.actions, dtype=jnp.int32))
+    return data, jnp.asarray(weights, dtype=jnp.float64)

@@ -24,7 +24,18 @@ import numpy as np
 from pmirl._jax import jax, jnp
 from pmirl.arbitration import padded_rule_data
 from pmirl.features import Demonstrations
-from pmirl.layout import DTYPES, Segment, encode, segments
+from pmirl.layout import (
+    CHUNK,
+    DTYPES,
+    Segment,
+    available_memory,
+    choose,
+    encode,
+    module_columns,
+    segments,
+    shared,
+    unshareable,
+)
 from pmirl.model import ModularModel, q_with_rule
 from pmirl.softmax import logsumexp_jax
 
@@ -55,6 +66,7 @@ class _Spec(NamedTuple):
     model: ModularModel
     likelihood: str
     segments: tuple[Segment, ...]
+    columns: tuple[tuple[int, ...], ...] | None = None  # each module's columns ("shared")
 
 
 def _parameters(spec: _Spec, theta):
@@ -122,10 +134,61 @@ def _chunk_log_likelihood(spec: _Spec, eta_rewards, discounts, radii, distance, 
     return jnp.dot(ll.astype(jnp.float64), weights)
 
 
+def _shared_chunk(spec: _Spec, eta_rewards, discounts, radii, distance, present, actions, weights):
+    """Weighted eq. 2.5 on ``b`` decisions of the features themselves (layout ``"shared"``).
+
+    ``distance [b, A, K]``, ``present [b, K]``, ``actions [b]``, ``weights [b]``. Each object
+    is a static column; an absent object's distance (any value, NaN included) is replaced by 0
+    before it is used, so that neither its value nor its gradient can be NaN, and its term is
+    masked out. A "nearest" module of several objects takes the nearest present one here.
+    """
+    z = jnp.zeros(distance.shape[:2])
+    for m, (seg, cols) in enumerate(zip(spec.segments, spec.columns, strict=True)):
+        terms = [(distance[:, :, k], present[:, k : k + 1]) for k in cols]
+        if spec.model.modules[m].objects == "nearest" and len(terms) > 1:
+            d = jnp.min(jnp.stack([jnp.where(p, d, jnp.inf) for d, p in terms]), axis=0)
+            terms = [(d, jnp.any(present[:, list(cols)], axis=1, keepdims=True))]
+        g = discounts[m]
+        log_g = jnp.log(jnp.where(g > 0, g, 1.0))
+        for d, p in terms:
+            d = jnp.where(p, d, 0.0)
+            if seg.radius:
+                d = jnp.maximum(d - radii[m], 0.0)
+            decay = jnp.exp(d * log_g)
+            if seg.zero_discount:  # 0 ** 0 = 1 at the object, 0 elsewhere (model.module_q)
+                decay = jnp.where(g > 0, decay, (d <= 0).astype(decay.dtype))
+            z = z + jnp.where(p, eta_rewards[m], 0.0) * decay
+    chosen = jnp.take_along_axis(z, actions[:, None], axis=1)[:, 0]
+    return jnp.dot(chosen - logsumexp_jax(z, axis=1), weights)
+
+
+def _shared_log_likelihood(spec: _Spec, params, data, weights, checkpoint: bool):
+    """Eq. 2.5 over the features read in place: chunks of :data:`CHUNK` decisions one after
+    another (``lax.scan`` of dynamic slices: no copy of the features), then the remainder."""
+    distance, present, actions = data
+    chunk = partial(_shared_chunk, spec, *params)
+    arrays = (distance, present, actions, weights)
+    n = weights.shape[0]
+    full = n // CHUNK
+
+    def at(c):  # the slices are taken inside the checkpoint: its residual is c, not a slice
+        return chunk(*(jax.lax.dynamic_slice_in_dim(x, c * CHUNK, CHUNK) for x in arrays))
+
+    step = jax.checkpoint(at) if checkpoint else at
+    ll = jnp.zeros((), jnp.float64)
+    if full:
+        ll, _ = jax.lax.scan(lambda total, c: (total + step(c), None), ll, jnp.arange(full))
+    if n > full * CHUNK:
+        ll = ll + chunk(*(x[full * CHUNK :] for x in arrays))
+    return ll
+
+
 def pure_objective(
     spec: _Spec, theta, distance, weights, l1, scan: bool = False, parallel: bool = False
 ):
-    """Log likelihood and penalised objective (eq. 2.5, 2.7) over all chunks ``[C, K, A, B]``.
+    """Log likelihood and penalised objective (eq. 2.5, 2.7) over all chunks ``[C, K, A, B]``
+    (or the features themselves, layout ``"shared"``: ``distance`` is then
+    ``(distance [N, A, K], present, actions)``, ``weights [N]``).
 
     The pure, traceable function behind :class:`Objective` (``spec`` and ``data`` are its
     :attr:`Objective.spec` and :attr:`Objective.data`), for code that compiles its own loops
@@ -139,6 +202,10 @@ def pure_objective(
     whose loop copied each chunk first), with temporaries of about one ``[A, N]`` float64.
     """
     eta_rewards, discounts, radii, rewards = _parameters(spec, theta)
+    if spec.columns is not None:  # layout "shared": the features themselves
+        params = (eta_rewards, discounts, radii)
+        ll = _shared_log_likelihood(spec, params, distance, weights, checkpoint=scan)
+        return ll, ll - l1_penalty(rewards, l1)
     if spec.model.rule.name != "sum":  # pmirl.arbitration: distance is the general layout
         d, present, of, actions = distance
         extra = spec.model.rule_parameters(theta)
@@ -242,8 +309,15 @@ class Objective:
         dtype: ``"float64"`` (default) or ``"float32"``: the distances are stored and each
             decision's decays, Q and log-sum-exp computed in this type (float32 halves memory
             and is faster); the sum over decisions is float64 either way.
+        layout: ``"copy"`` re-lays the distances out once (:func:`pmirl.layout.encode`: fast
+            values, a second copy of the features in float64); ``"shared"`` reads the features
+            in place (:func:`pmirl.layout.shared`: the memory of the features once, gradients
+            as fast, values slower; float64, the "sum" rule and no padding only);
+            ``"auto"`` (default) shares them only where the copy would take more than a
+            quarter of the available memory (:func:`pmirl.layout.choose`).
 
     Attributes:
+        layout: the layout used, ``"copy"`` or ``"shared"``.
         n_decisions: decisions with a positive weight.
         n_evaluations: parameter vectors evaluated so far (a population of P counts P).
     """
@@ -257,6 +331,7 @@ class Objective:
         pad_to: int | None = None,
         likelihood: str = "honest",
         dtype: str = "float64",
+        layout: str = "auto",
     ) -> None:
         if likelihood not in LIKELIHOODS:
             raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
@@ -272,12 +347,19 @@ class Objective:
         self.model = model
         self.likelihood = likelihood
         self.dtype = dtype
-        self._spec = _Spec(model, likelihood, segments(model, demos.features))
+        segs = segments(model, demos.features)
+        copy_bytes = size * demos.features.n_actions * segs[-1].stop * np.dtype(dtype).itemsize
+        reason = unshareable(model, n, n if pad_to is None else size, dtype)  # shared: no padding
+        self.layout = choose(layout, reason, copy_bytes, available_memory())
+        columns = module_columns(model, demos.features) if self.layout == "shared" else None
+        self._spec = _Spec(model, likelihood, segs, columns)
         self.l1 = float(l1)
         self.weights = w
         self.n_decisions = int((w > 0).sum())
         self.n_evaluations = 0
-        if model.rule.name == "sum":
+        if self.layout == "shared":
+            distance, weights_ = shared(demos, w)
+        elif model.rule.name == "sum":
             distance, weights_ = encode(model, demos, w, size, dtype)
         else:  # a combination rule (pmirl.arbitration): the general [N, A, K] layout, padded
             distance, weights_ = padded_rule_data(model.prepare(demos.features), demos, w, size)
@@ -285,7 +367,8 @@ class Objective:
 
     @property
     def data(self) -> tuple:
-        """The jit arguments after ``theta``: distances ``[C, K, A, B]``, weights ``[C, B]``, l1.
+        """The jit arguments after ``theta``: distances ``[C, K, A, B]``, weights ``[C, B]``, l1
+        (layout ``"shared"``: ``(distance, present, actions)``, weights ``[N]``, l1).
 
         With :attr:`spec`, what :mod:`pmirl.fitting.batched` stacks to fit many data sets at once.
         """

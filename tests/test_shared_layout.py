@@ -1,0 +1,164 @@
+"""The objective's ``layout="shared"``: the features read in place, equal to the copied layout."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pmirl._arrays import ALIGNMENT, aligned
+from pmirl._jax import jax
+from pmirl.arbitration import Rule
+from pmirl.features import ALIGNED_MIN_BYTES, Demonstrations, Features
+from pmirl.fitting import fit_lbfgs
+from pmirl.layout import CHUNK, SHARED_MEMORY_SHARE, choose, unshareable
+from pmirl.model import ModularModel
+from pmirl.modules import Module
+from pmirl.objective import Objective, reference_log_likelihood
+
+NAMES = ("t", "o", "p")
+
+
+def problem(
+    seed,
+    n,
+    per_module=(1, 3, 2),
+    objects=("nearest", "nearest", "sum"),
+    radius=True,
+    low_discount=0.0,
+    absent=0.3,
+    a=5,
+):
+    """Random features (absent objects' distances NaN), demonstrations, model, theta, weights."""
+    rng = np.random.default_rng(seed)
+    module_of = np.repeat(np.arange(3), per_module)
+    present = rng.random((n, module_of.size)) >= absent
+    distance = rng.uniform(0, 4, (n, a, module_of.size))
+    distance[~np.broadcast_to(present[:, None, :], distance.shape)] = np.nan
+    demos = Demonstrations(Features(distance, present, module_of, NAMES), rng.integers(0, a, n))
+    model = ModularModel(
+        tuple(
+            Module(
+                nm,
+                discount_bounds=(low_discount, 1.0),
+                objects=o,
+                radius_bounds=(0, 2) if radius and nm == "o" else None,
+            )
+            for nm, o in zip(NAMES, objects, strict=True)
+        ),
+        estimate_eta=True,
+        eta_max=10.0,
+    )
+    b = model.bounds
+    theta = rng.uniform(b[:, 0], b[:, 1])
+    return demos, model, theta, rng.integers(0, 3, n).astype(float) + (np.arange(n) == 0)
+
+
+@settings(max_examples=10, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    objects=st.sampled_from([("nearest",) * 3, ("sum",) * 3, ("nearest", "sum", "sum")]),
+    radius=st.booleans(),
+    low_discount=st.sampled_from([0.0, 0.1]),
+    likelihood=st.sampled_from(["honest", "thesis"]),
+    absent=st.floats(0.0, 1.0),
+)
+def test_shared_equals_general_property(seed, objects, radius, low_discount, likelihood, absent):
+    """Random features, absences (NaN distances), weights, parameters (discounts may be 0)."""
+    demos, model, theta, w = problem(
+        seed, 40, objects=objects, radius=radius, low_discount=low_discount, absent=absent
+    )
+    discount = [j for j, nm in enumerate(model.parameter_names) if nm.endswith("discount")]
+    theta[discount[0]] = np.random.default_rng(seed).choice([low_discount, theta[discount[0]]])
+    obj = Objective(model, demos, weights=w, likelihood=likelihood, layout="shared")
+    assert obj.layout == "shared"
+    expected = reference_log_likelihood(model, theta, demos, w, likelihood)
+    assert obj.log_likelihood(theta) == pytest.approx(expected, rel=1e-10, abs=1e-10)
+    copy = Objective(model, demos, weights=w, likelihood=likelihood, layout="copy")
+    np.testing.assert_allclose(
+        obj.value_and_grad(theta)[1], copy.value_and_grad(theta)[1], rtol=1e-9, atol=1e-9
+    )
+
+
+def test_shared_equals_copy_over_several_chunks_and_a_remainder():
+    n = 2 * CHUNK + 333
+    demos, model, theta, w = problem(1, n)
+    shared = Objective(model, demos, weights=w, l1=0.2, layout="shared")
+    copy = Objective(model, demos, weights=w, l1=0.2, layout="copy")
+    assert shared.log_likelihood(theta) == pytest.approx(copy.log_likelihood(theta), rel=1e-12)
+    assert shared.penalized(theta) == pytest.approx(copy.penalized(theta), rel=1e-12)
+    v0, g0 = copy.value_and_grad(theta)
+    v1, g1 = shared.value_and_grad(theta)
+    assert v1 == pytest.approx(v0, rel=1e-12)
+    assert np.all(np.isfinite(g1))  # NaN distances of absent objects stay out of the gradient
+    np.testing.assert_allclose(g1, g0, rtol=1e-9)
+    thetas = np.stack([theta, np.clip(theta * 0.7, model.bounds[:, 0], model.bounds[:, 1])])
+    for a, b in zip(shared.batch(thetas), copy.batch(thetas), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+    for a, b in zip(
+        shared.batch_value_and_grad(thetas), copy.batch_value_and_grad(thetas), strict=True
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-9)
+    np.testing.assert_allclose(shared.hessian(theta), copy.hessian(theta), rtol=1e-7, atol=1e-6)
+
+
+def test_shared_fit_equals_copied_fit():
+    demos, model, _, w = problem(2, 3000, radius=False, low_discount=0.05)  # a smooth optimum
+    fits = [
+        fit_lbfgs(Objective(model, demos, weights=w, layout=lay), n_starts=2, random_state=0)
+        for lay in ("copy", "shared")
+    ]
+    assert fits[1].log_likelihood == pytest.approx(fits[0].log_likelihood, abs=1e-4)
+    np.testing.assert_allclose(fits[1].params, fits[0].params, atol=1e-3)
+
+
+def test_shared_layout_holds_no_copy_of_the_features():
+    demos, model, theta, _ = problem(3, 20_000, per_module=(1, 1, 1))
+    distance = demos.features.distance
+    assert distance.nbytes >= ALIGNED_MIN_BYTES and distance.ctypes.data % ALIGNMENT == 0
+    shared = Objective(model, demos, layout="shared")
+    if jax.default_backend() == "cpu":
+        assert shared.data[0][0].unsafe_buffer_pointer() == distance.ctypes.data
+    copy = Objective(model, demos, layout="copy")
+    assert copy.data[0].unsafe_buffer_pointer() != distance.ctypes.data
+
+
+def test_aligned_copies_only_what_is_misaligned_or_strided():
+    buffer = np.zeros(10_000 + 8)
+    for offset in range(8):
+        view = buffer[offset : offset + 10_000]
+        out = aligned(view)
+        assert out.ctypes.data % ALIGNMENT == 0 and np.array_equal(out, view)
+        assert (out is view) == (view.ctypes.data % ALIGNMENT == 0)
+    strided = aligned(np.arange(40.0).reshape(4, 10)[:, ::2])
+    assert strided.flags.c_contiguous and strided.ctypes.data % ALIGNMENT == 0
+    assert np.array_equal(strided, np.arange(40.0).reshape(4, 10)[:, ::2])
+    assert aligned(np.zeros((0, 3))).shape == (0, 3)
+
+
+def test_choose_layout():
+    gib = 1 << 30
+    assert choose("copy", None, 10 * gib, gib) == "copy"
+    assert choose("shared", None, 1, gib) == "shared"
+    assert choose("auto", None, int(SHARED_MEMORY_SHARE * gib) - 1, gib) == "copy"
+    big = int(SHARED_MEMORY_SHARE * gib) + 1
+    expected = "shared" if jax.default_backend() == "cpu" else "copy"
+    assert choose("auto", None, big, gib) == expected
+    assert choose("auto", "padding", big, gib) == "copy"
+    assert choose("auto", None, big, None) == "copy"  # unknown memory: the fast layout
+    with pytest.raises(ValueError, match="layout must be one of"):
+        choose("inplace", None, 1, gib)
+    with pytest.raises(ValueError, match="not possible here: padding"):
+        choose("shared", "padding", 1, gib)
+
+
+def test_what_cannot_be_shared_is_an_error_naming_why():
+    demos, model, _, _ = problem(4, 50)
+    assert unshareable(model, 50, 50, "float64") is None
+    with pytest.raises(ValueError, match="float32"):
+        Objective(model, demos, dtype="float32", layout="shared")
+    with pytest.raises(ValueError, match="padding 50 decisions to 64"):
+        Objective(model, demos, pad_to=64, layout="shared")
+    ruled = ModularModel(model.modules, rule=Rule("schedule"))
+    with pytest.raises(ValueError, match="combination rule"):
+        Objective(ruled, demos, layout="shared")
+    assert Objective(model, demos, layout="shared").n_decisions == 50  # no padding needed
