@@ -165,16 +165,15 @@ PER_MODULE = (1, 3, 2)
 def test_specialised_equals_general_property(
     seed, objects, radius, low_discount, likelihood, absent
 ):
-    """Random features, absences, weights and parameters (discounts may be exactly 0)."""
+    """Random features, absences (NaN distances), weights and parameters (discounts may be
+    exactly 0); the copied layout, float32, and the features read in place."""
     rng = np.random.default_rng(seed)
     module_of = np.repeat(np.arange(3), PER_MODULE)
     n, a = 40, 5
-    f = Features(
-        rng.uniform(0, 4, (n, a, module_of.size)),
-        rng.random((n, module_of.size)) >= absent,
-        module_of,
-        ("t", "o", "p"),
-    )
+    present = rng.random((n, module_of.size)) >= absent
+    distance = rng.uniform(0, 4, (n, a, module_of.size))
+    distance[~np.broadcast_to(present[:, None, :], distance.shape)] = np.nan  # any value there
+    f = Features(distance, present, module_of, ("t", "o", "p"))
     demos = Demonstrations(f, rng.integers(0, a, n))
     model = ModularModel(
         tuple(
@@ -198,6 +197,11 @@ def test_specialised_equals_general_property(
     obj = Objective(model, demos, weights=w, likelihood=likelihood)
     expected = reference_log_likelihood(model, theta, demos, w, likelihood)
     assert obj.log_likelihood(theta) == pytest.approx(expected, rel=1e-10, abs=1e-10)
+    shared = Objective(model, demos, weights=w, likelihood=likelihood, layout="shared")
+    assert shared.log_likelihood(theta) == pytest.approx(expected, rel=1e-10, abs=1e-10)
+    gradient = shared.value_and_grad(theta)[1]
+    assert np.all(np.isfinite(gradient))
+    np.testing.assert_allclose(gradient, obj.value_and_grad(theta)[1], rtol=1e-9, atol=1e-9)
     f32 = Objective(model, demos, weights=w, likelihood=likelihood, dtype="float32")
     assert f32.log_likelihood(theta) == pytest.approx(expected, rel=1e-5, abs=1e-5)
 

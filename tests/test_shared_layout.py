@@ -1,9 +1,9 @@
-"""The objective's ``layout="shared"``: the features read in place, equal to the copied layout."""
+"""The objective's ``layout="shared"``: the features read in place, equal to the copied layout.
+
+The property test against the general form is in test_objective.py."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from pmirl._arrays import ALIGNMENT, aligned
 from pmirl._jax import jax
@@ -13,7 +13,7 @@ from pmirl.fitting import fit_lbfgs
 from pmirl.layout import CHUNK, SHARED_MEMORY_SHARE, choose, unshareable
 from pmirl.model import ModularModel
 from pmirl.modules import Module
-from pmirl.objective import Objective, reference_log_likelihood
+from pmirl.objective import Objective
 
 NAMES = ("t", "o", "p")
 
@@ -51,32 +51,6 @@ def problem(
     b = model.bounds
     theta = rng.uniform(b[:, 0], b[:, 1])
     return demos, model, theta, rng.integers(0, 3, n).astype(float) + (np.arange(n) == 0)
-
-
-@settings(max_examples=10, deadline=None)
-@given(
-    seed=st.integers(0, 2**32 - 1),
-    objects=st.sampled_from([("nearest",) * 3, ("sum",) * 3, ("nearest", "sum", "sum")]),
-    radius=st.booleans(),
-    low_discount=st.sampled_from([0.0, 0.1]),
-    likelihood=st.sampled_from(["honest", "thesis"]),
-    absent=st.floats(0.0, 1.0),
-)
-def test_shared_equals_general_property(seed, objects, radius, low_discount, likelihood, absent):
-    """Random features, absences (NaN distances), weights, parameters (discounts may be 0)."""
-    demos, model, theta, w = problem(
-        seed, 40, objects=objects, radius=radius, low_discount=low_discount, absent=absent
-    )
-    discount = [j for j, nm in enumerate(model.parameter_names) if nm.endswith("discount")]
-    theta[discount[0]] = np.random.default_rng(seed).choice([low_discount, theta[discount[0]]])
-    obj = Objective(model, demos, weights=w, likelihood=likelihood, layout="shared")
-    assert obj.layout == "shared"
-    expected = reference_log_likelihood(model, theta, demos, w, likelihood)
-    assert obj.log_likelihood(theta) == pytest.approx(expected, rel=1e-10, abs=1e-10)
-    copy = Objective(model, demos, weights=w, likelihood=likelihood, layout="copy")
-    np.testing.assert_allclose(
-        obj.value_and_grad(theta)[1], copy.value_and_grad(theta)[1], rtol=1e-9, atol=1e-9
-    )
 
 
 def test_shared_equals_copy_over_several_chunks_and_a_remainder():
