@@ -5,12 +5,13 @@ The property test against the general form is in test_objective.py."""
 import numpy as np
 import pytest
 
+from pmirl import layout as layout_module
 from pmirl._arrays import ALIGNMENT, aligned
 from pmirl._jax import jax
 from pmirl.arbitration import Rule
 from pmirl.features import ALIGNED_MIN_BYTES, Demonstrations, Features
 from pmirl.fitting import fit_lbfgs
-from pmirl.layout import CHUNK, SHARED_MEMORY_SHARE, choose, unshareable
+from pmirl.layout import CHUNK, SHARED_MEMORY_SHARE, SHARED_MIN_BYTES, choose, unshareable
 from pmirl.model import ModularModel
 from pmirl.modules import Module
 from pmirl.objective import Objective
@@ -109,20 +110,35 @@ def test_aligned_copies_only_what_is_misaligned_or_strided():
     assert aligned(np.zeros((0, 3))).shape == (0, 3)
 
 
-def test_choose_layout():
+def test_choose_layout(monkeypatch):
     gib = 1 << 30
-    assert choose("copy", None, 10 * gib, gib) == "copy"
-    assert choose("shared", None, 1, gib) == "shared"
-    assert choose("auto", None, int(SHARED_MEMORY_SHARE * gib) - 1, gib) == "copy"
+    monkeypatch.setattr(layout_module, "available_memory", lambda: gib)
+    assert choose("copy", None, 10 * gib) == "copy"
+    assert choose("shared", None, 1) == "shared"
+    assert choose("auto", None, int(SHARED_MEMORY_SHARE * gib) - 1) == "copy"
     big = int(SHARED_MEMORY_SHARE * gib) + 1
-    expected = "shared" if jax.default_backend() == "cpu" else "copy"
-    assert choose("auto", None, big, gib) == expected
-    assert choose("auto", "padding", big, gib) == "copy"
-    assert choose("auto", None, big, None) == "copy"  # unknown memory: the fast layout
+    assert choose("auto", None, big) == ("shared" if jax.default_backend() == "cpu" else "copy")
+    assert choose("auto", "padding", big) == "copy"
+    monkeypatch.setattr(layout_module, "available_memory", lambda: SHARED_MIN_BYTES)
+    assert choose("auto", None, SHARED_MIN_BYTES - 1) == "copy"  # small copies: never shared
+    monkeypatch.setattr(layout_module, "available_memory", lambda: None)
+    assert choose("auto", None, big) == "copy"  # unknown memory: the fast layout
     with pytest.raises(ValueError, match="layout must be one of"):
-        choose("inplace", None, 1, gib)
+        choose("inplace", None, 1)
     with pytest.raises(ValueError, match="not possible here: padding"):
-        choose("shared", "padding", 1, gib)
+        choose("shared", "padding", 1)
+
+
+def test_auto_shares_the_features_when_memory_is_short(monkeypatch):
+    demos, model, theta, _ = problem(5, 2000)
+    monkeypatch.setattr(layout_module, "SHARED_MIN_BYTES", 0)
+    monkeypatch.setattr(layout_module, "available_memory", lambda: 1 << 20)
+    short = Objective(model, demos)
+    assert short.layout == ("shared" if jax.default_backend() == "cpu" else "copy")
+    monkeypatch.setattr(layout_module, "available_memory", lambda: 1 << 40)
+    plenty = Objective(model, demos)
+    assert plenty.layout == "copy"
+    assert short.log_likelihood(theta) == pytest.approx(plenty.log_likelihood(theta), rel=1e-12)
 
 
 def test_what_cannot_be_shared_is_an_error_naming_why():

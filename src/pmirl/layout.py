@@ -41,6 +41,10 @@ LAYOUTS = ("auto", "copy", "shared")
 SHARED_MEMORY_SHARE = 0.25
 """``"auto"`` shares the features when the copy would take more than this share of the memory
 the system says is available (``MemAvailable``)."""
+SHARED_MIN_BYTES = 1 << 26
+"""``"auto"`` never shares a copy smaller than this (64 MiB): it costs little memory, and
+objectives this small are built by the thousand (folds, subjects), each without a look at the
+system's memory."""
 CHUNK = 16_384
 """Largest chunk of decisions (a power of two; 16384 x 7 actions x 8 bytes = 0.9 MB a module)."""
 
@@ -198,12 +202,13 @@ def available_memory() -> int | None:
     return None
 
 
-def choose(layout: str, reason: str | None, copy_bytes: int, available: int | None) -> str:
+def choose(layout: str, reason: str | None, copy_bytes: int) -> str:
     """The layout to use: ``"copy"`` or ``"shared"`` (``reason``: :func:`unshareable`).
 
     ``"auto"`` shares the features when they can be shared, the computation runs on the CPU
-    (elsewhere the copy is on the device) and the copy would take more than
-    :data:`SHARED_MEMORY_SHARE` of ``available`` bytes.
+    (elsewhere the copy is on the device), the copy is at least :data:`SHARED_MIN_BYTES` and
+    it would take more than :data:`SHARED_MEMORY_SHARE` of :func:`available_memory` (unknown:
+    the copy).
     """
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
@@ -211,9 +216,11 @@ def choose(layout: str, reason: str | None, copy_bytes: int, available: int | No
         raise ValueError(f"layout='shared' is not possible here: {reason}")
     if layout != "auto":
         return layout
+    if reason is not None or copy_bytes < SHARED_MIN_BYTES or jax.default_backend() != "cpu":
+        return "copy"
+    available = available_memory()
     short = available is not None and copy_bytes > SHARED_MEMORY_SHARE * available
-    on_cpu = jax.default_backend() == "cpu"
-    return "shared" if reason is None and short and on_cpu else "copy"
+    return "shared" if short else "copy"
 
 
 def shared(demos: Demonstrations, weights: np.ndarray) -> tuple[tuple, jax.Array]:

@@ -28,7 +28,6 @@ from pmirl.layout import (
     CHUNK,
     DTYPES,
     Segment,
-    available_memory,
     choose,
     encode,
     module_columns,
@@ -313,8 +312,8 @@ class Objective:
             values, a second copy of the features in float64); ``"shared"`` reads the features
             in place (:func:`pmirl.layout.shared`: the memory of the features once, gradients
             as fast, values slower; float64, the "sum" rule and no padding only);
-            ``"auto"`` (default) shares them only where the copy would take more than a
-            quarter of the available memory (:func:`pmirl.layout.choose`).
+            ``"auto"`` (default) shares them only where the copy (of at least 64 MiB) would
+            take more than a quarter of the available memory (:func:`pmirl.layout.choose`).
 
     Attributes:
         layout: the layout used, ``"copy"`` or ``"shared"``.
@@ -350,7 +349,7 @@ class Objective:
         segs = segments(model, demos.features)
         copy_bytes = size * demos.features.n_actions * segs[-1].stop * np.dtype(dtype).itemsize
         reason = unshareable(model, n, n if pad_to is None else size, dtype)  # shared: no padding
-        self.layout = choose(layout, reason, copy_bytes, available_memory())
+        self.layout = choose(layout, reason, copy_bytes)
         columns = module_columns(model, demos.features) if self.layout == "shared" else None
         self._spec = _Spec(model, likelihood, segs, columns)
         self.l1 = float(l1)
