@@ -152,3 +152,28 @@ def test_what_cannot_be_shared_is_an_error_naming_why():
     with pytest.raises(ValueError, match="combination rule"):
         Objective(ruled, demos, layout="shared")
     assert Objective(model, demos, layout="shared").n_decisions == 50  # no padding needed
+
+
+def test_subset_of_large_features_is_aligned_and_equal():
+    demos, *_ = problem(6, 30_000, per_module=(1, 1, 1))
+    f = demos.features
+    rng = np.random.default_rng(0)
+    for index in (
+        rng.random(f.n_decisions) < 0.8,
+        rng.permutation(f.n_decisions)[:25_000],
+        slice(100, 29_000, 1),
+        np.array([-1, 0, 5]),
+    ):
+        part = f.subset(index)
+        np.testing.assert_array_equal(part.distance, f.distance[index])
+        np.testing.assert_array_equal(part.present, f.present[index])
+        if part.distance.nbytes >= ALIGNED_MIN_BYTES:
+            assert part.distance.ctypes.data % ALIGNMENT == 0
+    for bad, error in (
+        (np.ones(5, bool), "boolean index needs shape"),
+        (np.array([f.n_decisions]), "out of range"),
+        (np.array([-f.n_decisions - 1]), "out of range"),
+        (np.array([0.5]), "boolean mask or integers"),
+    ):
+        with pytest.raises(IndexError, match=error):
+            f.subset(bad)

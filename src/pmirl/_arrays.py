@@ -20,14 +20,21 @@ only when its data start at a multiple of 64; NumPy's own large arrays start 16 
 page (glibc's ``mmap`` header), so JAX would copy them."""
 
 
+def empty_aligned(shape, dtype, alignment: int = ALIGNMENT) -> np.ndarray:
+    """An uninitialised C-contiguous array whose data start at a multiple of ``alignment``
+    bytes (a view into a slightly larger buffer, which it keeps alive)."""
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    buffer = np.empty(nbytes + alignment, dtype=np.uint8)
+    start = -buffer.ctypes.data % alignment
+    return buffer[start : start + nbytes].view(dtype).reshape(shape)
+
+
 def aligned(array: np.ndarray, alignment: int = ALIGNMENT) -> np.ndarray:
     """``array`` if it is C-contiguous and starts at a multiple of ``alignment`` bytes, else a
-    C-contiguous copy that does (its bytes in a slightly larger buffer, which the copy keeps
-    alive)."""
+    C-contiguous copy that does (:func:`empty_aligned`)."""
     if array.flags.c_contiguous and array.ctypes.data % alignment == 0:
         return array
-    buffer = np.empty(array.nbytes + alignment, dtype=np.uint8)
-    start = -buffer.ctypes.data % alignment
-    out = buffer[start : start + array.nbytes].view(array.dtype).reshape(array.shape)
+    out = empty_aligned(array.shape, array.dtype, alignment)
     out[...] = array
     return out

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pmirl._arrays import aligned, axis_length
+from pmirl._arrays import aligned, axis_length, empty_aligned
 
 ALIGNED_MIN_BYTES = 1 << 20
 """Distance arrays of at least this size are stored 64-byte aligned (:func:`pmirl._arrays.aligned`:
@@ -89,10 +89,14 @@ class Features:
         return len(self.module_names)
 
     def subset(self, index: np.ndarray) -> Features:
-        """The features of a subset of decisions (boolean mask or integer index)."""
-        return Features(
-            self.distance[index], self.present[index], self.module_of, self.module_names
-        )
+        """The features of a subset of decisions (slice, boolean mask or integer index)."""
+        rows = _rows(index, self.n_decisions)
+        shape = rows.shape + self.distance.shape[1:]
+        out = None
+        if int(np.prod(shape)) * self.distance.itemsize >= ALIGNED_MIN_BYTES:
+            out = empty_aligned(shape, self.distance.dtype)  # no second, aligned copy
+        distance = np.take(self.distance, rows, axis=0, out=out, mode="wrap")  # rows checked
+        return Features(distance, self.present[rows], self.module_of, self.module_names)
 
     def nearest(self) -> Features:
         """One instance per module: the nearest present object after each action.
@@ -115,6 +119,22 @@ class Features:
             present[:, module] = self.present[:, cols].any(axis=1)
         out[~np.broadcast_to(present[:, None, :], out.shape)] = 0.0
         return Features(out, present, np.arange(m), self.module_names)
+
+
+def _rows(index, n: int) -> np.ndarray:
+    """Integer rows of a slice, a boolean mask (of length ``n``) or integers (within ``n``)."""
+    if isinstance(index, slice):
+        return np.arange(n)[index]
+    index = np.asarray(index)
+    if index.dtype == bool:
+        if index.shape != (n,):
+            raise IndexError(f"a boolean index needs shape ({n},), got {index.shape}")
+        return np.flatnonzero(index)
+    if not np.issubdtype(index.dtype, np.integer):
+        raise IndexError(f"an index must be a boolean mask or integers, got {index.dtype}")
+    if index.size and (index.min() < -n or index.max() >= n):
+        raise IndexError(f"index out of range for {n} decisions")
+    return index
 
 
 def concatenate(parts: list[Features]) -> Features:

@@ -35,7 +35,6 @@ Dask is an optional dependency (``pip install 'pmirl[dask]'``).
 from __future__ import annotations
 
 import logging
-import os
 import warnings
 import zlib
 from collections.abc import Callable, Hashable, Iterator, Mapping
@@ -49,7 +48,7 @@ import numpy as np
 from pmirl._threads import single_threaded_blas
 from pmirl.features import Demonstrations
 from pmirl.fitting import FitResult, fit
-from pmirl.fitting.pool import thread_map
+from pmirl.fitting.pool import thread_map, usable_cores
 from pmirl.model import ModularModel
 from pmirl.objective import Objective
 
@@ -78,10 +77,7 @@ def _distributed():
 
 def default_workers() -> int:
     """The local cluster's default size: the cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
+    return usable_cores()
 
 
 @contextmanager

@@ -52,15 +52,18 @@ def _count(name: str, environ) -> int | None:
     return count
 
 
-def default_threads(environ=os.environ) -> int:
-    """``PMIRL_THREADS`` if set, else the number of cores this process may run on."""
-    threads = _count(THREADS_ENV, environ)
-    if threads is not None:
-        return threads
+def usable_cores() -> int:
+    """The number of cores this process may run on (its CPU affinity where known)."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def default_threads(environ=os.environ) -> int:
+    """``PMIRL_THREADS`` if set, else :func:`usable_cores`."""
+    threads = _count(THREADS_ENV, environ)
+    return usable_cores() if threads is None else threads
 
 
 def default_processes(n_units: int, large: bool, environ=os.environ) -> int:
