@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from _loops import loop_log_likelihood, loop_q
+from _problems import random_problem
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -150,9 +151,6 @@ def test_values_at_is_log_likelihood_and_penalized():
 # ----- the specialised objective against the general form -----------------------------------
 
 
-PER_MODULE = (1, 3, 2)
-
-
 @settings(max_examples=10, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -168,25 +166,9 @@ def test_specialised_equals_general_property(
     """Random features, absences (NaN distances), weights and parameters (discounts may be
     exactly 0); the copied layout, float32, and the features read in place."""
     rng = np.random.default_rng(seed)
-    module_of = np.repeat(np.arange(3), PER_MODULE)
-    n, a = 40, 5
-    present = rng.random((n, module_of.size)) >= absent
-    distance = rng.uniform(0, 4, (n, a, module_of.size))
-    distance[~np.broadcast_to(present[:, None, :], distance.shape)] = np.nan  # any value there
-    f = Features(distance, present, module_of, ("t", "o", "p"))
-    demos = Demonstrations(f, rng.integers(0, a, n))
-    model = ModularModel(
-        tuple(
-            Module(
-                nm,
-                discount_bounds=(low_discount, 1.0),
-                objects=o,
-                radius_bounds=(0, 2) if radius else None,
-            )
-            for nm, o in zip(("t", "o", "p"), objects, strict=True)
-        ),
-        estimate_eta=True,
-        eta_max=10.0,
+    n = 40
+    demos, model = random_problem(
+        rng, n, objects, ("t", "o", "p") if radius else (), low_discount, absent
     )
     b = model.bounds
     theta = rng.uniform(b[:, 0], b[:, 1])

@@ -4,50 +4,24 @@ The property test against the general form is in test_objective.py."""
 
 import numpy as np
 import pytest
+from _problems import random_problem
 
 from pmirl import layout as layout_module
 from pmirl._arrays import ALIGNMENT, aligned
 from pmirl._jax import jax
 from pmirl.arbitration import Rule
-from pmirl.features import ALIGNED_MIN_BYTES, Demonstrations, Features
+from pmirl.features import ALIGNED_MIN_BYTES
 from pmirl.fitting import fit_lbfgs
 from pmirl.layout import CHUNK, SHARED_MEMORY_SHARE, SHARED_MIN_BYTES, choose, unshareable
 from pmirl.model import ModularModel
-from pmirl.modules import Module
 from pmirl.objective import Objective
 
-NAMES = ("t", "o", "p")
 
-
-def problem(
-    seed,
-    n,
-    per_module=(1, 3, 2),
-    objects=("nearest", "nearest", "sum"),
-    radius=True,
-    low_discount=0.0,
-    absent=0.3,
-    a=5,
-):
-    """Random features (absent objects' distances NaN), demonstrations, model, theta, weights."""
+def problem(seed, n, radius=True, low_discount=0.0, per_module=(1, 3, 2)):
+    """:func:`random_problem` with a random theta within the bounds and weights 0 to 2."""
     rng = np.random.default_rng(seed)
-    module_of = np.repeat(np.arange(3), per_module)
-    present = rng.random((n, module_of.size)) >= absent
-    distance = rng.uniform(0, 4, (n, a, module_of.size))
-    distance[~np.broadcast_to(present[:, None, :], distance.shape)] = np.nan
-    demos = Demonstrations(Features(distance, present, module_of, NAMES), rng.integers(0, a, n))
-    model = ModularModel(
-        tuple(
-            Module(
-                nm,
-                discount_bounds=(low_discount, 1.0),
-                objects=o,
-                radius_bounds=(0, 2) if radius and nm == "o" else None,
-            )
-            for nm, o in zip(NAMES, objects, strict=True)
-        ),
-        estimate_eta=True,
-        eta_max=10.0,
+    demos, model = random_problem(
+        rng, n, radius=("o",) if radius else (), low_discount=low_discount, per_module=per_module
     )
     b = model.bounds
     theta = rng.uniform(b[:, 0], b[:, 1])
