@@ -154,3 +154,31 @@ def test_compiled_initialisation_gives_numpyros_starting_state(small_population)
     # and the compiled kernel samples: one vectorised step from that state
     state = compiled.sample(a, (stacked,), {})
     assert np.all(np.isfinite(state.potential_energy))
+
+
+def test_a_dense_mass_matrix_is_not_estimated_from_fewer_draws_than_dimensions():
+    from pmirl.population.infer import adapts_mass
+
+    mass = {("mu", "tau", "x_c", "z"): np.eye(30)}  # three subjects, six parameters each
+    assert adapts_mass(Sampler(warmup=300), mass)  # the last window: 100 draws
+    assert not adapts_mass(Sampler(warmup=30), mass)  # 23 draws
+    assert adapts_mass(Sampler(warmup=30, adapt_mass="always"), mass)
+    assert not adapts_mass(Sampler(warmup=300, adapt_mass="never"), mass)
+    assert adapts_mass(Sampler(warmup=30), None)  # no matrix to keep (init="uniform")
+    assert adapts_mass(Sampler(warmup=30, dense_mass=False), {"x": np.ones(30)})
+    with pytest.raises(ValueError, match="adapt_mass must be one of"):
+        Sampler(adapt_mass="sometimes")
+
+
+def test_adapt_mass_reaches_the_sampler(small_population):
+    """A short warm-up keeps the Laplace matrix ("auto" draws as "never"); "always" differs."""
+    data, model, _ = small_population
+    draws = {
+        mode: infer(
+            data, model, sampler=Sampler(chains=2, warmup=30, draws=20, adapt_mass=mode),
+            warn=False,
+        ).idata.posterior["mu"].values
+        for mode in ("auto", "never", "always")
+    }  # fmt: skip
+    np.testing.assert_array_equal(draws["auto"], draws["never"])
+    assert not np.allclose(draws["auto"], draws["always"])

@@ -45,6 +45,7 @@ from pmirl.population.warmstart import warm_start
 
 CHAIN_METHODS = ("vectorized", "parallel", "sequential", "units")
 INITS = ("laplace", "uniform")
+ADAPT_MASS = ("auto", "always", "never")
 RHAT_MAX = 1.01
 ESS_MIN = 400
 SAMPLED = ("mu", "tau", "z", "x_c", "x")
@@ -80,6 +81,10 @@ class Sampler:
         dtype: the features' type in the likelihood (``"float32"``, default: each decision in
             float32, the sum over decisions in float64, :class:`pmirl.objective.Objective`;
             ``"float64"``).
+        adapt_mass: whether the warm-up adapts the mass matrix: ``"always"``, ``"never"``
+            (the Laplace start's matrix is kept) or ``"auto"`` (default,
+            :func:`adapts_mass`: a dense matrix is not re-estimated from fewer warm-up draws
+            than it has dimensions).
     """
 
     chains: int = 4
@@ -92,6 +97,7 @@ class Sampler:
     dense_mass: bool = True
     init: str = "laplace"
     dtype: str = "float32"
+    adapt_mass: str = "auto"
 
     def __post_init__(self) -> None:
         if self.chains < 1 or self.warmup < 1 or self.draws < 1:
@@ -99,7 +105,11 @@ class Sampler:
                 f"chains, warmup and draws must be >= 1, got {self.chains}, {self.warmup}, "
                 f"{self.draws}"
             )
-        for name, choices in (("chain_method", CHAIN_METHODS), ("init", INITS)):
+        for name, choices in (
+            ("chain_method", CHAIN_METHODS),
+            ("init", INITS),
+            ("adapt_mass", ADAPT_MASS),
+        ):
             if getattr(self, name) not in choices:
                 raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
         if not 0 < self.target_accept < 1:
@@ -181,10 +191,33 @@ def compiled_init_nuts() -> type:
     return CompiledInitNUTS
 
 
+def adapts_mass(sampler: Sampler, inverse_mass_matrix=None) -> bool:
+    """Whether NUTS's warm-up re-estimates the mass matrix (``sampler.adapt_mass``).
+
+    ``"auto"``: always without a starting matrix and for a diagonal one; a dense matrix only
+    when the last window of the warm-up's schedule (NumPyro's, after Stan's) holds at least as
+    many draws as the matrix has dimensions. With fewer, the estimate is singular and only its
+    regularisation fills the missing directions: on a 22-subject study (144 dimensions) the
+    demo's 100 warm-up steps (a window of 75) left 196 of 200 iterations at 255 leapfrog steps,
+    the tree's limit; keeping the Laplace matrix took 32 (docs/population.md).
+    """
+    if sampler.adapt_mass != "auto":
+        return sampler.adapt_mass == "always"
+    if inverse_mass_matrix is None or not sampler.dense_mass:
+        return True
+    from numpyro.infer.hmc_util import build_adaptation_schedule
+
+    schedule = build_adaptation_schedule(sampler.warmup)
+    window = schedule[-2] if len(schedule) >= 3 else schedule[-1]  # the last slow window
+    dimensions = sum(int(np.shape(m)[0]) for m in inverse_mass_matrix.values())
+    return window.end - window.start + 1 >= dimensions
+
+
 def nuts_kernel(pm: PopulationModel, sampler: Sampler, inverse_mass_matrix=None):
     """NumPyro's NUTS on ``pm`` with the sampler's acceptance target, tree depth and mass
-    matrix (uniform starts within radius 1 where no start is given); its initialisation is
-    compiled (:func:`compiled_init_nuts`)."""
+    matrix (uniform starts within radius 1 where no start is given; re-estimated in the
+    warm-up as :func:`adapts_mass` says); its initialisation is compiled
+    (:func:`compiled_init_nuts`)."""
     from numpyro.infer import init_to_uniform
 
     return compiled_init_nuts()(
@@ -194,6 +227,7 @@ def nuts_kernel(pm: PopulationModel, sampler: Sampler, inverse_mass_matrix=None)
         dense_mass=sampler.dense_mass,
         init_strategy=init_to_uniform(radius=1.0),
         inverse_mass_matrix=inverse_mass_matrix,
+        adapt_mass_matrix=adapts_mass(sampler, inverse_mass_matrix),
     )
 
 
