@@ -7,6 +7,7 @@ from typer.testing import CliRunner
 
 from pmirl.cli import app
 from pmirl.navigation.simulate import simulate_study, write_study
+from pmirl.population.infer import load, settings_of
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +24,10 @@ def test_infer_writes_posterior_summary_tables_and_figures(tiny_study, tmp_path)
     groups.write_text("subject,group\n1,a\n2,b\n")
     args = ["infer", str(tiny_study / "vr-walking"), "--task", "4", "--out", str(out)]
     args += ["--chains", "2", "--warmup", "30", "--draws", "30", "--ppc-draws", "1"]
-    args += ["--groups", str(groups), "--quiet"]
+    args += ["--groups", str(groups), "--adapt-mass", "never", "--quiet"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
+    assert settings_of(load(out / "posterior.nc"))["sampler"]["adapt_mass"] == "never"
     for name in (
         "posterior.nc",
         "summary.json",
@@ -71,3 +73,10 @@ def test_compare_writes_loo_and_ml_tables(tiny_study, tmp_path):
     summary = json.loads((out / "compare.json").read_text())
     assert len(summary["loo"]) == 6 and len(summary["ml"]) == 4
     assert {"elpd_loo", "elpd_diff", "dse", "weight"} <= set(summary["loo"][0])
+
+
+def test_infer_refuses_an_unknown_adapt_mass(tiny_study, tmp_path):
+    args = ["infer", str(tiny_study / "vr-walking"), "--task", "4", "--out", str(tmp_path / "o")]
+    result = CliRunner().invoke(app, [*args, "--adapt-mass", "sometimes", "--quiet"])
+    assert result.exit_code == 2
+    assert "adapt_mass must be one of" in result.output

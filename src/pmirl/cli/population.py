@@ -43,24 +43,40 @@ ChainMethod = Annotated[
         "(one work unit per chain; the default on a Dask cluster).",
     ),
 ]
+AdaptMass = Annotated[
+    str,
+    typer.Option(
+        "--adapt-mass",
+        help="'auto' (re-estimate the dense mass matrix in the warm-up only from at least as "
+        "many draws as it has dimensions, else keep the Laplace start's), 'always' or 'never'.",
+    ),
+]
 TaskList = Annotated[list[int], typer.Option("--task", help="Task(s) (repeatable).")]
 DataArg = Annotated[Path, typer.Argument(help="Data folder or file.")]
 
 
 @dataclass(frozen=True)
 class Sampling:
-    """``--chains``, ``--warmup``, ``--draws``, ``--chain-method``."""
+    """``--chains``, ``--warmup``, ``--draws``, ``--chain-method``, ``--adapt-mass``."""
 
     chains: int = 4
     warmup: int = 1000
     draws: int = 1000
     chain_method: str = "parallel"
+    adapt_mass: str = "auto"
 
     def sampler(self, seed: int):
         """The :class:`pmirl.population.infer.Sampler` of these options and ``seed``."""
         from pmirl.population.infer import Sampler
 
-        return Sampler(self.chains, self.warmup, self.draws, seed, self.chain_method)
+        return Sampler(
+            self.chains,
+            self.warmup,
+            self.draws,
+            seed,
+            self.chain_method,
+            adapt_mass=self.adapt_mass,
+        )
 
 
 SAMPLING = OptionGroup(
@@ -71,6 +87,7 @@ SAMPLING = OptionGroup(
         ("warmup", Warmup, 1000),
         ("draws", Draws, 1000),
         ("chain_method", ChainMethod, "parallel"),
+        ("adapt_mass", AdaptMass, "auto"),
     ),
 )
 """The sampler's options -> ``sampling: Sampling``."""
