@@ -241,13 +241,18 @@ def test_map_units_in_processes_equals_one_process_and_advances_every_step():
     assert ticks == [1] * len(jobs)  # the started share's units too, one by one as they end
 
 
-def test_evaluate_study_in_processes_equals_one_process():
+@pytest.mark.parametrize(
+    "method, fast",
+    [("lbfgs", {"n_starts": 1}), ("cmaes", {"restarts": 1, "max_evaluations": 600})],
+)  # CMA-ES with restarts: one fit after another in each process (pycma reseeds NumPy's global)
+def test_evaluate_study_in_processes_equals_one_process(method, fast):
     from pmirl.navigation.evaluate import EvalSettings, evaluate_study
     from pmirl.navigation.simulate import simulate_study
 
     trials, _ = simulate_study(tasks=(2, 3), n_subjects=1, n_trials=3, seed=3, max_steps=40)
-    fast = {"n_starts": 1}
-    settings = EvalSettings(2, method="lbfgs", importance=False, options=fast, cv_options=fast)
+    settings = EvalSettings(
+        2, method=method, cv_method=method, importance=False, options=fast, cv_options=fast
+    )
     here = evaluate_study(trials, settings=settings, processes=1)
     split = evaluate_study(trials, settings=settings, processes=2)
     assert untimed(split["tasks"]) == untimed(here["tasks"])

@@ -502,7 +502,9 @@ def evaluate_study(
             (:func:`pmirl.parallel.map_units`; their costs: their samples); None:
             ``PMIRL_PROCESSES``, else the cores for a study of at least
             :data:`PROCESS_MIN_SAMPLES` samples, else 1
-            (:func:`pmirl.fitting.pool.default_processes`). The results are the same.
+            (:func:`pmirl.fitting.pool.default_processes`). Each process runs its tasks one
+            after another where a fit may not share a process (CMA-ES with restarts reseeds
+            NumPy's global generator, a process's own). The results are the same.
 
     Returns:
         A JSON-ready dict: ``settings``, ``tasks`` (task -> :func:`evaluate_decisions` result
@@ -516,10 +518,7 @@ def evaluate_study(
     units = {t: ([tr for tr in trials if tr.task == t], config, model, settings) for t in tasks}
     steps = dict.fromkeys(units, settings.n_fits(1, len(model.modules)))
     costs = {t: sum(tr.n_samples for tr in unit[0]) for t, unit in units.items()}
-    threads = _threads(settings)
-    if threads is not None:  # fits that may not share a process run one after another
-        processes = 1
-    elif processes is None:
+    if processes is None:  # each process runs its share on _threads (1 for unsafe fits)
         processes = default_processes(len(units), sum(costs.values()) >= PROCESS_MIN_SAMPLES)
     with progress_bar(sum(steps.values()), "evaluating", enabled=progress) as advance:
         done = map_units(
@@ -529,7 +528,7 @@ def evaluate_study(
             workers=workers,
             advance=advance,
             steps=steps,
-            threads=threads,
+            threads=_threads(settings),
             processes=processes,
             costs=costs,
         )
