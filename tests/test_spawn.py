@@ -82,3 +82,14 @@ def test_progress_reported_in_the_process_reaches_the_caller():
     future = spawned(unit_share, divmod, [(17, 5), (9, 2)], 1, False, progress=ticks.append)
     assert future.result(timeout=60) == [(3, 2), (4, 1)]
     assert ticks == [1, 1]  # one step per unit (pmirl._spawn.report_progress)
+
+
+def test_a_failing_progress_callback_is_raised_by_result_not_lost():
+    from pmirl.parallel import unit_share
+
+    def broken(_n):
+        raise RuntimeError("the bar is closed")
+
+    future = spawned(unit_share, divmod, [(17, 5), (9, 2)], 1, False, progress=broken)
+    with pytest.raises(RuntimeError, match="the bar is closed"):
+        future.result(timeout=60)

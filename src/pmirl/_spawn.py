@@ -39,7 +39,8 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
     future's ``result()`` returns what ``fn`` returned or raises what it raised, or
     :class:`SpawnError` when the process ended without a result. ``progress(n)`` is called
     (from a thread of this process) each time the call reports ``n`` steps done with
-    :func:`report_progress`.
+    :func:`report_progress`; an exception of ``progress`` is what ``result()`` raises (after
+    the process has ended).
     """
     payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
     future: Future = Future()
@@ -59,13 +60,19 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
             process.stdin.close()
         except OSError:  # it died before reading the call: no result, said below
             pass
-        reply = None
+        reply, broken = None, None
         for tag, body in _frames(process.stdout):
-            if tag == _PROGRESS and progress is not None:
-                progress(int(body))
+            if tag == _PROGRESS and progress is not None and broken is None:
+                try:
+                    progress(int(body))
+                except Exception as error:  # noqa: BLE001 - raised by result(), not lost here
+                    broken = error
             elif tag == _RESULT:
                 reply = body
         process.wait()
+        if broken is not None:  # else the future would never be resolved
+            future.set_exception(broken)
+            return
         try:
             ok, value = pickle.loads(reply)
         except Exception:  # noqa: BLE001 - no result at all: say how the process ended
