@@ -32,6 +32,7 @@ def test_shared_equals_copy_over_several_chunks_and_a_remainder():
     n = 2 * CHUNK + 333
     demos, model, theta, w = problem(1, n)
     shared = Objective(model, demos, weights=w, l1=0.2, layout="shared")
+    assert shared.spec.columns == ((0,), None, (4, 5))  # "o": nearest of 3, reduced once
     copy = Objective(model, demos, weights=w, l1=0.2, layout="copy")
     assert shared.log_likelihood(theta) == pytest.approx(copy.log_likelihood(theta), rel=1e-12)
     assert shared.penalized(theta) == pytest.approx(copy.penalized(theta), rel=1e-12)

@@ -19,7 +19,8 @@ The layout is a second copy of the distances, as large as the features in float6
 layout, ``"shared"`` (:func:`shared`), is no copy: the objective reads the features' own
 ``[N, A, K]`` array in place (on the CPU; 64-byte aligned, as :class:`pmirl.features.Features`
 stores large arrays), with the presence mask, the chosen action gathered and each module's
-objects as static columns. It holds the features once, at some cost in the speed of values
+objects as static columns ("nearest" modules of several objects reduced once, a fraction of
+the features). It holds the features once, at some cost in the speed of values
 (docs/speed.md); :func:`choose` picks it where the copy would not fit in memory.
 """
 
@@ -169,14 +170,19 @@ def encode(
     return buffer, jnp.asarray(w.reshape(n_chunks, block))
 
 
-def module_columns(model: ModularModel, features: Features) -> tuple[tuple[int, ...], ...]:
-    """Per module of ``model``: the columns of ``features`` (objects) it reads in place."""
-    index = {name: i for i, name in enumerate(features.module_names)}
-    _columns(model, features)  # unknown module names are an error here too
-    return tuple(
-        tuple(int(k) for k in np.flatnonzero(features.module_of == index[m.name]))
-        for m in model.modules
-    )
+def module_columns(model: ModularModel, features: Features) -> tuple[tuple[int, ...] | None, ...]:
+    """Per module of ``model``: the columns of ``features`` (objects) it reads in place, or None
+    for a "nearest" module of several objects (its nearest object is reduced once,
+    :func:`shared`)."""
+    out = []
+    for m, cols in zip(model.modules, _columns(model, features), strict=True):
+        if cols is None:  # "nearest": its one object is read in place, several are reduced
+            cols = np.flatnonzero(features.module_of == features.module_names.index(m.name))
+            if cols.size > 1:
+                out.append(None)
+                continue
+        out.append(tuple(int(k) for k in cols))
+    return tuple(out)
 
 
 def unshareable(model: ModularModel, n: int, size: int, dtype: str) -> str | None:
@@ -223,13 +229,17 @@ def choose(layout: str, reason: str | None, copy_bytes: int) -> str:
     return "shared" if short else "copy"
 
 
-def shared(demos: Demonstrations, weights: np.ndarray) -> tuple[tuple, jax.Array]:
-    """``(distance [N, A, K], present [N, K], actions [N])`` and weights ``[N]`` as device arrays.
+def shared(
+    model: ModularModel, demos: Demonstrations, weights: np.ndarray
+) -> tuple[tuple, jax.Array]:
+    """``(distance [N, A, K], present [N, K], actions [N], nearest)`` and weights ``[N]`` on the
+    device; ``nearest``: per module of :func:`module_columns` None, its nearest object's
+    distances ``[N, A]`` (absent at 0, as in :func:`encode`), reduced here once.
 
     On the CPU the distances are the features' own memory (``jax.dlpack.from_dlpack``: no copy
     when the array is 64-byte aligned, as :class:`pmirl.features.Features` stores large ones);
-    on an accelerator they are copied to it. The presence mask, actions and weights (a
-    fraction of the distances' bytes) are copied.
+    on an accelerator they are copied to it. The presence mask, actions, reduced modules and
+    weights (a fraction of the distances' bytes) are copied.
     """
     f = demos.features
     try:  # a read-only array cannot be exported (DLPack): then a copy
@@ -237,5 +247,14 @@ def shared(demos: Demonstrations, weights: np.ndarray) -> tuple[tuple, jax.Array
         distance = jax.dlpack.from_dlpack(f.distance) if cpu else jnp.asarray(f.distance)
     except BufferError:
         distance = jnp.asarray(f.distance)
-    data = (distance, jnp.asarray(f.present), jnp.asarray(demos.actions, dtype=jnp.int32))
+    nearest = []
+    for m, cols in zip(model.modules, module_columns(model, f), strict=True):
+        if cols is None:
+            d = np.empty(f.distance.shape[:2])
+            for start in range(0, len(d), CHUNK):  # in chunks: no full-size temporary
+                rows = slice(start, start + CHUNK)
+                d[rows] = _module_block(f, f.module_names.index(m.name), None, rows)[0]
+            nearest.append(jnp.asarray(d))
+    actions = jnp.asarray(demos.actions, dtype=jnp.int32)
+    data = (distance, jnp.asarray(f.present), actions, tuple(nearest))
     return data, jnp.asarray(weights, dtype=jnp.float64)

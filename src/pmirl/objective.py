@@ -65,7 +65,7 @@ class _Spec(NamedTuple):
     model: ModularModel
     likelihood: str
     segments: tuple[Segment, ...]
-    columns: tuple[tuple[int, ...], ...] | None = None  # each module's columns ("shared")
+    columns: tuple | None = None  # "shared": each module's columns, None where reduced
 
 
 def _parameters(spec: _Spec, theta):
@@ -133,30 +133,36 @@ def _chunk_log_likelihood(spec: _Spec, eta_rewards, discounts, radii, distance, 
     return jnp.dot(ll.astype(jnp.float64), weights)
 
 
-def _shared_chunk(spec: _Spec, eta_rewards, discounts, radii, distance, present, actions, weights):
+def _shared_chunk(
+    spec: _Spec, eta_rewards, discounts, radii, distance, present, actions, nearest, weights
+):
     """Weighted eq. 2.5 on ``b`` decisions of the features themselves (layout ``"shared"``).
 
-    ``distance [b, A, K]``, ``present [b, K]``, ``actions [b]``, ``weights [b]``. Each object
-    is a static column; an absent object's distance (any value, NaN included) is replaced by 0
-    before it is used, so that neither its value nor its gradient can be NaN, and its term is
-    masked out. A "nearest" module of several objects takes the nearest present one here.
+    ``distance [b, A, K]``, ``present [b, K]``, ``actions [b]``, ``nearest``: the reduced
+    ``[b, A]`` of each module whose :attr:`_Spec.columns` entry is None (absent at 0: a constant
+    over the actions, which cancels as in :mod:`pmirl.layout`), ``weights [b]``. Each other
+    object is a static column; an absent object's distance (any value, NaN included) is
+    replaced by 0 before it is used, so that neither its value nor its gradient can be NaN, and
+    its term is masked out.
     """
     z = jnp.zeros(distance.shape[:2])
+    reduced = iter(nearest)
     for m, (seg, cols) in enumerate(zip(spec.segments, spec.columns, strict=True)):
-        terms = [(distance[:, :, k], present[:, k : k + 1]) for k in cols]
-        if spec.model.modules[m].objects == "nearest" and len(terms) > 1:
-            d = jnp.min(jnp.stack([jnp.where(p, d, jnp.inf) for d, p in terms]), axis=0)
-            terms = [(d, jnp.any(present[:, list(cols)], axis=1, keepdims=True))]
+        if cols is None:
+            terms = [(next(reduced), None)]
+        else:
+            terms = [(distance[:, :, k], present[:, k : k + 1]) for k in cols]
         g = discounts[m]
         log_g = jnp.log(jnp.where(g > 0, g, 1.0))
         for d, p in terms:
-            d = jnp.where(p, d, 0.0)
+            if p is not None:
+                d = jnp.where(p, d, 0.0)
             if seg.radius:
                 d = jnp.maximum(d - radii[m], 0.0)
             decay = jnp.exp(d * log_g)
             if seg.zero_discount:  # 0 ** 0 = 1 at the object, 0 elsewhere (model.module_q)
                 decay = jnp.where(g > 0, decay, (d <= 0).astype(decay.dtype))
-            z = z + jnp.where(p, eta_rewards[m], 0.0) * decay
+            z = z + (eta_rewards[m] if p is None else jnp.where(p, eta_rewards[m], 0.0)) * decay
     chosen = jnp.take_along_axis(z, actions[:, None], axis=1)[:, 0]
     return jnp.dot(chosen - logsumexp_jax(z, axis=1), weights)
 
@@ -164,21 +170,25 @@ def _shared_chunk(spec: _Spec, eta_rewards, discounts, radii, distance, present,
 def _shared_log_likelihood(spec: _Spec, params, data, weights, checkpoint: bool):
     """Eq. 2.5 over the features read in place: chunks of :data:`CHUNK` decisions one after
     another (``lax.scan`` of dynamic slices: no copy of the features), then the remainder."""
-    distance, present, actions = data
     chunk = partial(_shared_chunk, spec, *params)
-    arrays = (distance, present, actions, weights)
+    arrays = (*data, weights)
     n = weights.shape[0]
     full = n // CHUNK
 
+    def rows(start, size):
+        return jax.tree_util.tree_map(
+            lambda x: jax.lax.dynamic_slice_in_dim(x, start, size), arrays
+        )
+
     def at(c):  # the slices are taken inside the checkpoint: its residual is c, not a slice
-        return chunk(*(jax.lax.dynamic_slice_in_dim(x, c * CHUNK, CHUNK) for x in arrays))
+        return chunk(*rows(c * CHUNK, CHUNK))
 
     step = jax.checkpoint(at) if checkpoint else at
     ll = jnp.zeros((), jnp.float64)
     if full:
         ll, _ = jax.lax.scan(lambda total, c: (total + step(c), None), ll, jnp.arange(full))
     if n > full * CHUNK:
-        ll = ll + chunk(*(x[full * CHUNK :] for x in arrays))
+        ll = ll + chunk(*rows(full * CHUNK, n - full * CHUNK))
     return ll
 
 
@@ -187,7 +197,7 @@ def pure_objective(
 ):
     """Log likelihood and penalised objective (eq. 2.5, 2.7) over all chunks ``[C, K, A, B]``
     (or the features themselves, layout ``"shared"``: ``distance`` is then
-    ``(distance [N, A, K], present, actions)``, ``weights [N]``).
+    ``(distance [N, A, K], present, actions, nearest)``, ``weights [N]``).
 
     The pure, traceable function behind :class:`Objective` (``spec`` and ``data`` are its
     :attr:`Objective.spec` and :attr:`Objective.data`), for code that compiles its own loops
@@ -357,7 +367,7 @@ class Objective:
         self.n_decisions = int((w > 0).sum())
         self.n_evaluations = 0
         if self.layout == "shared":
-            distance, weights_ = shared(demos, w)
+            distance, weights_ = shared(model, demos, w)
         elif model.rule.name == "sum":
             distance, weights_ = encode(model, demos, w, size, dtype)
         else:  # a combination rule (pmirl.arbitration): the general [N, A, K] layout, padded
@@ -367,7 +377,7 @@ class Objective:
     @property
     def data(self) -> tuple:
         """The jit arguments after ``theta``: distances ``[C, K, A, B]``, weights ``[C, B]``, l1
-        (layout ``"shared"``: ``(distance, present, actions)``, weights ``[N]``, l1).
+        (layout ``"shared"``: ``(distance, present, actions, nearest)``, weights ``[N]``, l1).
 
         With :attr:`spec`, what :mod:`pmirl.fitting.batched` stacks to fit many data sets at once.
         """
