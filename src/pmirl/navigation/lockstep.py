@@ -32,7 +32,13 @@ from pmirl.navigation.agents import Agent
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.env import STEP_LENGTH_M, NavigationEnv
 from pmirl.navigation.scenes import Scene
-from pmirl.navigation.walk_features import WalkFeatures, check_walk_config, decisions_of
+from pmirl.navigation.walk_batch import WalkBatch, sample_actions
+from pmirl.navigation.walk_features import (
+    WalkFeatures,
+    batch_decisions,
+    check_walk_config,
+    decisions_of,
+)
 
 SAMPLING = ("softmax", "greedy")
 """How a walker picks its action: sampling its softmax policy, or its greedy action."""
@@ -46,16 +52,20 @@ def recorded_heading(position: np.ndarray, start_heading_deg: float) -> np.ndarr
     """
     position = np.asarray(position, dtype=np.float64).reshape(-1, 2)
     heading = np.full(position.shape[0], float(np.mod(start_heading_deg, 360.0)))
-    for t in range(2, position.shape[0]):
-        step = position[t - 1] - position[t - 2]
-        heading[t] = float(heading_of(step)) if np.any(step) else heading[t - 1]
+    if position.shape[0] > 2:
+        step = position[1:-1] - position[:-2]  # the step before each sample from 2 on
+        moved = np.any(step != 0, axis=1)
+        latest = np.maximum.accumulate(np.where(moved, np.arange(moved.size), -1))
+        heading[2:] = np.where(latest >= 0, heading_of(step)[np.maximum(latest, 0)], heading[0])
     return heading
 
 
-def _walk_trial(env, scene, labels, actions, counts: dict, step_length: float) -> Trial:
-    """The finished walk as a :class:`Trial` (see :func:`pmirl.navigation.simulate.walk`)."""
+def _walk_trial(scene, labels, position, removed, actions, counts: dict, step_length) -> Trial:
+    """The finished walk as a :class:`Trial` (see :func:`pmirl.navigation.simulate.walk`):
+    its ``position [T + 1, 2]``, the targets' and obstacles' ``removed`` samples, its actions
+    and counts."""
     subject, trial, task = labels
-    position = env.positions
+    target_removed_at, obstacle_removed_at = removed
     return Trial(
         subject=subject,
         trial=trial,
@@ -64,9 +74,9 @@ def _walk_trial(env, scene, labels, actions, counts: dict, step_length: float) -
         position=position,
         heading_deg=recorded_heading(position, scene.start_heading_deg),
         targets=scene.targets,
-        target_removed_at=env.target_removed_at.copy(),
+        target_removed_at=target_removed_at,
         obstacles=scene.obstacles,
-        obstacle_removed_at=env.obstacle_removed_at.copy(),
+        obstacle_removed_at=obstacle_removed_at,
         path=scene.path,
         end=scene.end,
         source=f"simulated (subject {subject}, trial {trial}, task {task})",
@@ -75,8 +85,8 @@ def _walk_trial(env, scene, labels, actions, counts: dict, step_length: float) -
             "reached_end": counts["reached_end"],
             "n_steps": len(actions),
             "actions": np.asarray(actions, dtype=np.int64),
-            "targets_collected": int((env.target_removed_at >= 0).sum()),
-            "obstacles_hit": int((env.obstacle_removed_at >= 0).sum()),
+            "targets_collected": int((target_removed_at >= 0).sum()),
+            "obstacles_hit": int((obstacle_removed_at >= 0).sum()),
             "return": counts["return"],
             "steps_clamped_at_wall": int(counts["clamped"]),
             "step_length": float(step_length),
@@ -162,7 +172,11 @@ class _Walker:
         counts = {"reached_end": self.reached_end, "return": float(self.total)}
         counts["clamped"] = self.clamped
         labels = (job.subject, job.trial, job.task)
-        return _walk_trial(self.env, job.scene, labels, self.actions, counts, job.step_length)
+        env = self.env
+        removed = (env.target_removed_at.copy(), env.obstacle_removed_at.copy())
+        return _walk_trial(
+            job.scene, labels, env.positions, removed, self.actions, counts, job.step_length
+        )
 
 
 def _queues(jobs: Sequence[WalkJob]) -> list[deque[int]]:
@@ -198,16 +212,12 @@ def _scores(walkers: Sequence[_Walker]) -> list[np.ndarray]:
     return rows
 
 
-def walk_many(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -> list[Trial]:
-    """Walk every job (module docstring); the walks as :class:`Trial`, in the jobs' order.
-
-    Each is what :func:`pmirl.navigation.simulate.walk` returns for the job's arguments.
-
-    Args:
-        jobs: the walks.
-        config: the navigation settings of the features (``"displacement"`` heading); its
-            action set is the walkers'.
-    """
+def walk_each(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -> list[Trial]:
+    """:func:`walk_many` the slow way: each walk its own
+    :class:`pmirl.navigation.env.NavigationEnv` and
+    :class:`pmirl.navigation.walk_features.WalkFeatures`, stepped one at a time (the agents
+    still score the walks of a step in one call per agent). The reference :func:`walk_many` is
+    tested against and benchmarked with; the same walks, bit for bit."""
     config = config or NavigationConfig()
     check_walk_config(config)
     results: list[Trial | None] = [None] * len(jobs)
@@ -225,3 +235,172 @@ def walk_many(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -
                 else:
                     del active[q]
     return results  # type: ignore[return-value]
+
+
+class _Rows:
+    """The walks in a :class:`pmirl.navigation.walk_batch.WalkBatch`, row by row: each row's
+    job, generator, positions and actions so far (None: a finished row awaiting
+    :meth:`WalkBatch.keep`)."""
+
+    def __init__(self, jobs: Sequence[WalkJob], config: NavigationConfig) -> None:
+        self.jobs, self.config = jobs, config
+        self.trackers = [WalkFeatures(j.scene, config, j.step_length) for j in jobs]
+        self.batch = WalkBatch(config, self.trackers)
+        self.walks: list[dict | None] = []
+        self._groups: list | None = None
+
+    def start(self, rows: list[int | None], queues: list[int], indices: list[int]) -> None:
+        """Load job ``indices[i]`` (of queue ``queues[i]``) into ``rows[i]`` (None: a new row)."""
+        envs = []
+        for row, q, i in zip(rows, queues, indices, strict=True):
+            job = self.jobs[i]
+            rng = job.seed if isinstance(job.seed, np.random.Generator) else None
+            rng = rng if rng is not None else np.random.default_rng(job.seed)
+            env = NavigationEnv(
+                job.scene,
+                action_set=self.config.actions,
+                step_length=job.step_length,
+                max_steps=job.max_steps,
+                **(job.env_options or {}),
+            )
+            env.reset(seed=int(rng.integers(2**31)))
+            envs.append(env)
+            walk = {"job": i, "queue": q, "rng": rng, "positions": [env.position.tolist()]}
+            walk["actions"] = []
+            if row is None:
+                self.walks.append(walk)
+            else:
+                self.walks[row] = walk
+        self.batch.load(rows, envs, [self.trackers[i] for i in indices])
+        self._groups = None
+
+    def keep(self) -> None:
+        """Drop the finished rows."""
+        alive = np.array([w is not None for w in self.walks])
+        self.batch.keep(alive)
+        self.walks = [w for w in self.walks if w is not None]
+        self._groups = None
+
+    def groups(self) -> list[tuple[WalkJob, np.ndarray]]:
+        """The rows scored together: one agent object, sampling and feature columns."""
+        if self._groups is None:
+            by_key: dict[tuple, list[int]] = {}
+            k = self.config.k_nearest
+            for row, walk in enumerate(self.walks):
+                if walk is None:
+                    continue
+                job = self.jobs[walk["job"]]
+                width = () if k is not None else (len(job.scene.targets), len(job.scene.obstacles))
+                by_key.setdefault((id(job.agent), job.sampling, *width), []).append(row)
+            self._groups = [
+                (self.jobs[self.walks[rows[0]]["job"]], np.asarray(rows, dtype=np.int64))
+                for rows in by_key.values()
+            ]
+        return self._groups
+
+    def actions(self) -> np.ndarray:
+        """Every row's action this step (0 for finished rows)."""
+        state = self.batch.state_arrays()
+        actions = np.zeros(len(self.walks), dtype=np.int64)
+        for job, rows in self.groups():
+            decisions = _group_decisions(self.config, state, rows, job.scene)
+            if job.sampling == "greedy":
+                actions[rows] = np.asarray(job.agent.q_values(decisions)).argmax(axis=1)
+            else:
+                policy = np.asarray(job.agent.policy(decisions))
+                rngs = [self.walks[r]["rng"] for r in rows]
+                actions[rows] = sample_actions(policy, rngs)
+        return actions
+
+
+def _group_decisions(config: NavigationConfig, state: dict, rows: np.ndarray, scene):
+    """The decisions of ``rows`` (one group of :meth:`_Rows.groups`; ``scene`` gives the
+    columns when ``k_nearest`` is None)."""
+    k = config.k_nearest
+    n_t, n_o = (k, k) if k is not None else (len(scene.targets), len(scene.obstacles))
+    (targets, t_present), (obstacles, o_present) = state["targets"], state["obstacles"]
+    objects = np.concatenate(
+        [targets[rows, :n_t], obstacles[rows, :n_o], state["path"][rows]], axis=1
+    )
+    present = np.concatenate(
+        [t_present[rows, :n_t], o_present[rows, :n_o], np.ones((rows.size, 1), bool)], axis=1
+    )
+    module_of = np.repeat(np.arange(3, dtype=np.int64), [n_t, n_o, 1])
+    return batch_decisions(
+        config,
+        state["t"][rows],
+        state["position"][rows],
+        state["heading"][rows],
+        state["step"][rows],
+        objects,
+        present,
+        module_of,
+    )
+
+
+def walk_many(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -> list[Trial]:
+    """Walk every job (module docstring); the walks as :class:`Trial`, in the jobs' order.
+
+    Each is what :func:`pmirl.navigation.simulate.walk` returns for the job's arguments, and
+    what :func:`walk_each` makes of the jobs. The walks advance as the rows of one
+    :class:`pmirl.navigation.walk_batch.WalkBatch`.
+
+    Args:
+        jobs: the walks.
+        config: the navigation settings of the features (``"displacement"`` heading); its
+            action set is the walkers'.
+    """
+    config = config or NavigationConfig()
+    check_walk_config(config)
+    results: list[Trial | None] = [None] * len(jobs)
+    if not jobs:
+        return []
+    queues = _queues(jobs)
+    rows = _Rows(jobs, config)
+    rows.start([None] * len(queues), list(range(len(queues))), [q[0] for q in queues])
+    finished = 0
+    while finished < len(rows.walks):
+        actions = rows.actions()
+        outcome = rows.batch.advance(actions)
+        positions, taken = rows.batch.position.tolist(), actions.tolist()
+        done = outcome["terminated"] | outcome["truncated"]
+        again: tuple[list, list, list] = ([], [], [])
+        for row, walk in enumerate(rows.walks):
+            if walk is None:
+                continue
+            walk["positions"].append(positions[row])
+            walk["actions"].append(taken[row])
+            if done[row]:
+                results[walk["job"]] = _finished(rows, row, walk, bool(outcome["terminated"][row]))
+                queue = queues[walk["queue"]]
+                queue.popleft()
+                if queue:
+                    for part, value in zip(again, (row, walk["queue"], queue[0]), strict=True):
+                        part.append(value)
+                else:
+                    rows.walks[row] = None
+                    finished += 1
+        if again[0]:
+            rows.start(*again)
+        if done.any():
+            rows._groups = None
+        if finished and finished * 8 >= len(rows.walks):
+            rows.keep()
+            finished = 0
+    return results  # type: ignore[return-value]
+
+
+def _finished(rows: _Rows, row: int, walk: dict, reached_end: bool) -> Trial:
+    """The finished walk of ``row`` as a :class:`Trial`."""
+    job, batch = rows.jobs[walk["job"]], rows.batch
+    counts = {"reached_end": reached_end, "return": float(batch.total[row])}
+    counts["clamped"] = int(batch.clamped[row])
+    removed = (
+        batch.target_removed[row, : len(job.scene.targets)].copy(),
+        batch.obstacle_removed[row, : len(job.scene.obstacles)].copy(),
+    )
+    labels = (job.subject, job.trial, job.task)
+    position = np.array(walk["positions"], dtype=np.float64)
+    return _walk_trial(
+        job.scene, labels, position, removed, walk["actions"], counts, job.step_length
+    )

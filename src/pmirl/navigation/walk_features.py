@@ -68,18 +68,39 @@ def decisions_of(states: Sequence[WalkState]) -> NavigationDecisions:
     config = states[0].config
     if any(not np.array_equal(s.module_of, states[0].module_of) for s in states[1:]):
         raise ValueError("decisions_of: the walks' feature columns belong to other modules")
-    p = np.stack([s.position for s in states])
-    heading = np.array([s.heading_deg for s in states])
-    step = np.array([s.step_length for s in states])
-    objects = np.stack([s.objects for s in states])
-    present = np.stack([s.present for s in states])
+    return batch_decisions(
+        config,
+        np.array([s.t for s in states], dtype=np.int64),
+        np.stack([s.position for s in states]),
+        np.array([s.heading_deg for s in states]),
+        np.array([s.step_length for s in states]),
+        np.stack([s.objects for s in states]),
+        np.stack([s.present for s in states]),
+        states[0].module_of,
+    )
+
+
+def batch_decisions(
+    config: NavigationConfig,
+    t: np.ndarray,
+    position: np.ndarray,
+    heading_deg: np.ndarray,
+    step_length: np.ndarray,
+    objects: np.ndarray,
+    present: np.ndarray,
+    module_of: np.ndarray,
+) -> NavigationDecisions:
+    """:func:`decisions_of` of walks given as arrays: sample ``t [n]``, ``position [n, 2]``,
+    ``heading_deg [n]``, ``step_length [n]``, the columns' ``objects [n, K, 2]`` (the path
+    object last) and ``present [n, K]``, and their ``module_of [K]``."""
+    p, heading, step = position, heading_deg, step_length
     outcomes = config.actions.outcomes(p, heading, step)
     gap = outcomes[:, :, None, :] - objects[:, None, :, :]
     distance = np.where(present[:, None, :], np.hypot(gap[..., 0], gap[..., 1]), 0.0)
     here = objects - p[:, None, :]
     current = np.where(present, np.hypot(here[..., 0], here[..., 1]), 0.0)
-    features = Features(distance, present, states[0].module_of, config.module_names)
-    n = len(states)
+    features = Features(distance, present, module_of, config.module_names)
+    n = len(t)
     return NavigationDecisions(
         demos=Demonstrations(features, np.zeros(n, dtype=np.int64)),
         position=p,
@@ -89,7 +110,7 @@ def decisions_of(states: Sequence[WalkState]) -> NavigationDecisions:
         observed_step_m=step.copy(),
         current_distance=current,
         path_point=objects[:, -1].copy(),
-        sample=np.array([s.t for s in states], dtype=np.int64),
+        sample=np.asarray(t, dtype=np.int64),
         angles_deg=config.actions.angles_deg,
     )
 
