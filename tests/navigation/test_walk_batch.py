@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from pmirl.navigation.agents import ModularAgent, RandomAgent, ReflexAgent
-from pmirl.navigation.decisions import NavigationConfig, _advance
+from pmirl.navigation.decisions import NavigationConfig, _advance, _advance_rows
 from pmirl.navigation.lockstep import WalkJob, recorded_heading, walk_each, walk_many
 from pmirl.navigation.scenes import Scene, generate_scene
 from pmirl.navigation.simulate import synthetic_model
-from pmirl.navigation.walk_batch import _advance_rows, _interp, sample_actions
+from pmirl.navigation.walk_batch import _interp, sample_actions
 
 
 def _modular(eta=40.0, rewards=(0.4, -0.3, 0.3)) -> ModularAgent:
@@ -227,3 +227,26 @@ def test_rows_track_what_each_walk_tracks(config):
             assert np.array_equal(batch.position[r], env.position)
         if outcome["terminated"].any():
             break
+
+
+def test_progress_of_many_walks_is_progress_of_each():
+    """:func:`track_path_progress_many` gives each walk's :func:`track_path_progress`, bit for
+    bit: paths of other lengths and grids, walks of other lengths, empty walks, a path of no
+    length, other settings."""
+    from pmirl.navigation.decisions import track_path_progress, track_path_progress_many
+
+    rng = np.random.default_rng(5)
+    paths, walks = [], []
+    for i in range(12):
+        path = np.cumsum(rng.normal(size=(int(rng.integers(2, 30)), 2)) * 0.4, axis=0)
+        paths.append(path)
+        n = 0 if i == 3 else int(rng.integers(1, 120))
+        walks.append(path[0] + np.cumsum(rng.normal(size=(n, 2)) * 0.2, axis=0))
+    paths.append(np.zeros((3, 2)))  # no length
+    walks.append(rng.normal(size=(5, 2)))
+    for settings in ({}, {"free_advance_m": 0.13, "jump_penalty": 3.0, "resolution_m": 0.05}):
+        many = track_path_progress_many(paths, walks, **settings)
+        for path, walk, progress in zip(paths, walks, many, strict=True):
+            assert np.array_equal(progress, track_path_progress(path, walk, **settings)[0])
+    with pytest.raises(ValueError, match="paths for"):
+        track_path_progress_many(paths[:2], walks[:3])

@@ -292,6 +292,23 @@ def _advance(cost: np.ndarray, free: int, slope: float) -> np.ndarray:
     return out
 
 
+def _advance_rows(cost: np.ndarray, free: int, ramp: np.ndarray) -> np.ndarray:
+    """:func:`_advance` of every row of ``cost [R, G]`` (one ``free``; ``ramp [R, G]`` is each
+    row's ``slope * arange(G)``), the same numbers row by row. Entries after a row's grid are
+    infinite and stay out of its real entries (the window and the running minimum only look
+    back); ``slope * (j - free)`` of the jumps is ``ramp[j - free]``, the same product."""
+    g = cost.shape[1]
+    out = minimum_filter1d(
+        cost, size=free + 1, origin=free // 2, mode="constant", cval=np.inf, axis=1
+    )
+    if g > free + 1:
+        far = np.minimum.accumulate(cost - ramp, axis=1)
+        jump = far[:, : g - free - 1]
+        jump += ramp[:, 1 : g - free]
+        np.minimum(out[:, free + 1 :], jump, out=out[:, free + 1 :])
+    return out
+
+
 def track_path_progress(
     path: np.ndarray,
     positions: np.ndarray,
@@ -349,6 +366,71 @@ def track_path_progress(
         index[t] = int(cost.argmin())
         cost = cost - cost[index[t]]
     return arc[index], dist[np.arange(n), index]
+
+
+def track_path_progress_many(
+    paths: list[np.ndarray],
+    walks: list[np.ndarray],
+    free_advance_m: float = 0.5,
+    jump_penalty: float = 1.0,
+    resolution_m: float = 0.02,
+) -> list[np.ndarray]:
+    """The progress of :func:`track_path_progress` for many walks, each along its own path:
+    the same numbers, bit for bit, with one min-plus step per sample for all walks at once
+    (:func:`_advance_rows`) instead of one call per sample and walk.
+
+    Args:
+        paths: ``[P_i, 2]`` each walk's path.
+        walks: ``[T_i, 2]`` each walk's positions.
+        free_advance_m, jump_penalty, resolution_m: as :func:`track_path_progress`.
+
+    Returns:
+        ``[T_i]`` each walk's progress (arc length of the estimated point).
+    """
+    if len(paths) != len(walks):
+        raise ValueError(f"{len(paths)} paths for {len(walks)} walks")
+    if not (free_advance_m >= 0 and jump_penalty >= 0 and resolution_m > 0):
+        raise ValueError(
+            f"need free_advance_m >= 0, jump_penalty >= 0 and resolution_m > 0, got "
+            f"{free_advance_m}, {jump_penalty}, {resolution_m}"
+        )
+    walks = [np.asarray(w, dtype=np.float64).reshape(-1, 2) for w in walks]
+    out = [np.zeros(w.shape[0]) for w in walks]
+    grids: dict[int, list] = {}  # free -> [(walk, points, arc, slope)]
+    for i, (path, walk) in enumerate(zip(paths, walks, strict=True)):
+        path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        if path.shape[0] == 0:
+            raise ValueError("track_path_progress needs a path with at least one waypoint")
+        if walk.shape[0] == 0 or path_arc_length(path)[-1] == 0:
+            continue
+        points, arc = _resample(path, resolution_m)
+        spacing = arc[1] - arc[0]
+        free = int(np.floor(free_advance_m / spacing + 1e-9))
+        grids.setdefault(free, []).append((i, points, arc, jump_penalty * spacing))
+    for free, group in grids.items():
+        group.sort(key=lambda g: -walks[g[0]].shape[0])  # the walks still going: a prefix
+        lengths = np.array([walks[g[0]].shape[0] for g in group])
+        width = max(g[2].size for g in group)
+        gx, gz, cost = (np.full((len(group), width), np.inf) for _ in range(3))
+        ramp = np.array([g[3] for g in group])[:, None] * np.arange(width)
+        position = np.zeros((len(group), lengths[0], 2))
+        for r, (i, points, _, _) in enumerate(group):
+            gx[r, : points.shape[0]], gz[r, : points.shape[0]] = points.T
+            position[r, : lengths[r]] = walks[i]
+        cost[:, 0] = 0.0
+        index = np.zeros((len(group), lengths[0]), dtype=np.int64)
+        for t in range(lengths[0]):
+            k = int((lengths > t).sum())
+            near = np.subtract(gx[:k], position[:k, t, :1])
+            np.hypot(near, np.subtract(gz[:k], position[:k, t, 1:]), out=near)
+            step = _advance_rows(cost[:k], free, ramp[:k])
+            step += near
+            best = step.argmin(axis=1)
+            step -= step[np.arange(k), best][:, None]
+            cost[:k], index[:k, t] = step, best
+        for r, (i, _, arc, _) in enumerate(group):
+            out[i] = arc[index[r, : lengths[r]]]
+    return out
 
 
 def path_points(
@@ -457,10 +539,11 @@ def _nearest_objects(objects, removed_at, rows, position, k):
     return chosen, chosen_present, chosen_current
 
 
-def _object_columns(trial: Trial, config: NavigationConfig, rows, position) -> tuple:
+def _object_columns(trial: Trial, config: NavigationConfig, rows, position, progress) -> tuple:
     """The feature columns of every decision: per module, the chosen objects' positions
     ``[N, k, 2]``, presence ``[N, k]``, current distance ``[N, k]`` and the module's index;
-    and the path object's position ``[N, 2]`` (NaN without a path)."""
+    and the path object's position ``[N, 2]`` (NaN without a path). ``progress``: the walk's
+    :func:`track_path_progress`, or None to compute it."""
     columns = []
     pairs = [(trial.targets, trial.target_removed_at), (trial.obstacles, trial.obstacle_removed_at)]
     for module, (objects, removed) in enumerate(pairs):
@@ -471,9 +554,8 @@ def _object_columns(trial: Trial, config: NavigationConfig, rows, position) -> t
     n = rows.size
     if not trial.path.shape[0]:
         return columns, np.full((n, 2), np.nan)
-    progress, _ = track_path_progress(
-        trial.path, trial.position, config.progress_free_advance_m, config.progress_jump_penalty
-    )
+    if progress is None:
+        progress = _progress([trial], config)[0]
     point = path_points(
         trial.path, position, config.path_object, config.lookahead_m, progress[rows]
     )
@@ -482,14 +564,34 @@ def _object_columns(trial: Trial, config: NavigationConfig, rows, position) -> t
     return columns, point
 
 
+def _progress(trials: list[Trial], config: NavigationConfig) -> list[np.ndarray]:
+    """Each trial's progress along its path (:func:`track_path_progress_many`; zeros for
+    ``"nearest_waypoint"``, which does not read it, and for trials without a path)."""
+    if config.path_object == "nearest_waypoint":
+        return [np.zeros(t.n_samples) for t in trials]
+    with_path = [i for i, t in enumerate(trials) if t.path.shape[0]]
+    out = [np.zeros(t.n_samples) for t in trials]
+    tracked = track_path_progress_many(
+        [trials[i].path for i in with_path],
+        [trials[i].position for i in with_path],
+        config.progress_free_advance_m,
+        config.progress_jump_penalty,
+    )
+    for i, progress in zip(with_path, tracked, strict=True):
+        out[i] = progress
+    return out
+
+
 def trial_decisions(
-    trial: Trial, config: NavigationConfig | None = None
+    trial: Trial, config: NavigationConfig | None = None, progress: np.ndarray | None = None
 ) -> tuple[NavigationDecisions, dict]:
     """The decisions of one trial (module docstring) and a report of what was used.
 
     Args:
         trial: one walking trial (positions, scene; ``removed_at`` as row indices).
         config: conversion settings (default :class:`NavigationConfig`).
+        progress: the trial's progress along its path per sample, when already computed
+            (:func:`track_path_progress`; :func:`decisions` tracks all trials at once).
 
     Returns:
         ``(decisions, report)``; ``report`` holds ``subject``, ``trial``, ``task``,
@@ -523,7 +625,7 @@ def trial_decisions(
     position = pos[rows]
     outcomes = config.actions.outcomes(position, heading, step)  # [N, A, 2]
 
-    columns, point = _object_columns(trial, config, rows, position)
+    columns, point = _object_columns(trial, config, rows, position, progress)
     n = rows.size
     objects = np.concatenate([c[0] for c in columns], axis=1)  # [N, K, 2]
     present = np.concatenate([c[1] for c in columns], axis=1)
@@ -615,8 +717,8 @@ def decisions(
     if not trials:
         raise ValueError("no trials to convert")
     parts, per_trial = [], []
-    for trial in trials:
-        part, report = trial_decisions(trial, config)
+    for trial, progress in zip(trials, _progress(trials, config), strict=True):
+        part, report = trial_decisions(trial, config, progress)
         parts.append(part)
         per_trial.append(report)
     total = {

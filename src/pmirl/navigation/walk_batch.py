@@ -23,10 +23,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import minimum_filter1d
 
 from pmirl.navigation.actions import heading_of, heading_vector
-from pmirl.navigation.decisions import NavigationConfig
+from pmirl.navigation.decisions import NavigationConfig, _advance_rows
 from pmirl.navigation.env import NavigationEnv
 from pmirl.navigation.walk_features import WalkFeatures, batch_decisions
 
@@ -334,23 +333,6 @@ def _interp(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, last: np.ndarray) -> 
     y = np.where(x0 == x, f0, y)
     y = np.where(j >= last, fp[rows, last], y)
     return np.where(j < 0, fp[:, 0], y)
-
-
-def _advance_rows(cost: np.ndarray, free: int, ramp: np.ndarray) -> np.ndarray:
-    """:func:`pmirl.navigation.decisions._advance` of every row of ``cost [R, G]`` (one
-    ``free``; ``ramp [R, G]`` is each row's ``slope * arange(G)``); entries after a row's grid
-    are infinite and stay out of its real entries (the window and the running minimum only
-    look back). ``slope * (j - free)`` of the jumps is ``ramp[j - free]``, the same product."""
-    g = cost.shape[1]
-    out = minimum_filter1d(
-        cost, size=free + 1, origin=free // 2, mode="constant", cval=np.inf, axis=1
-    )
-    if g > free + 1:
-        far = np.minimum.accumulate(cost - ramp, axis=1)
-        jump = far[:, : g - free - 1]
-        jump += ramp[:, 1 : g - free]
-        np.minimum(out[:, free + 1 :], jump, out=out[:, free + 1 :])
-    return out
 
 
 def sample_actions(policy: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
