@@ -398,3 +398,29 @@ def test_real_data_one_subject():
     assert np.concatenate(agree).mean() > 0.9
     # humans mostly walk straight ahead
     assert np.bincount(d.actions, minlength=7).argmax() == 3
+
+
+def test_decisions_remember_converted_trials(monkeypatch):
+    """decisions() converts a trial once per settings; callers get copies of the same numbers."""
+    from pmirl.navigation import decisions as module
+
+    a = make_trial(walk([0.0] * 6), targets=[(1, 1), (2, 2)], obstacles=[(0, 3)], number=1)
+    b = make_trial(walk([10.0] * 9), targets=[(1, 0)], obstacles=[(0, 1)], number=2)
+    calls = []
+    original = module.trial_decisions
+    monkeypatch.setattr(
+        module, "trial_decisions", lambda t, *args: calls.append(t) or original(t, *args)
+    )
+    first, report = decisions([a, b])
+    report["per_trial"][0]["excluded"].clear()  # the caller's copy
+    first.features.distance[:] = -1.0
+    second, again = decisions([b, a])
+    assert calls == [a, b]  # the second call converted nothing
+    assert again["per_trial"][1]["excluded"] == {REASON_FIRST: 1, REASON_LAST: 1}
+    alone, _ = original(a)
+    assert np.array_equal(second.features.distance[len(original(b)[0]) :], alone.features.distance)
+    decisions([a], NavigationConfig(k_nearest=2))  # other settings: converted again
+    assert calls == [a, b, a]
+    c = make_trial(walk([0.0] * 6), targets=[(1, 1), (2, 2)], obstacles=[(0, 3)], number=1)
+    decisions([c])  # an equal trial, another object
+    assert calls[-1] is c

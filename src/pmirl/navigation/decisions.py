@@ -38,6 +38,10 @@ and counted; ``exclude_beyond_range=True`` drops them instead.
 
 from __future__ import annotations
 
+import copy
+import threading
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -696,6 +700,51 @@ def concatenate_decisions(parts: list[NavigationDecisions]) -> NavigationDecisio
     )
 
 
+class _Memo:
+    """The decisions of trials already converted (:func:`trial_decisions`), by trial object
+    and settings: a study's commands convert the same trials again and again (each figure,
+    each fold's tasks and subjects), and the progress along the path is most of the cost.
+
+    A trial is known by its identity (trials are frozen; a weak reference checks that the
+    object is still the one converted, so a new trial at a recycled address is converted
+    afresh). At most ``size`` entries are kept, the least recently used dropped first.
+    Callers only see copies (:func:`concatenate_decisions` copies the parts; reports are
+    deep-copied).
+    """
+
+    def __init__(self, size: int = 20000) -> None:
+        self.size = size
+        self._entries: OrderedDict[tuple, tuple] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def _get(self, trial: Trial, config: NavigationConfig):
+        key = (id(trial), config)
+        with self._lock:
+            entry = self._entries.get(key)
+            if entry is None or entry[0]() is not trial:
+                return None
+            self._entries.move_to_end(key)
+            return entry[1]
+
+    def decisions(self, trials: list[Trial], config: NavigationConfig) -> list[tuple]:
+        """``(decisions, report)`` of each trial, converting those not known yet together
+        (their progress in one :func:`track_path_progress_many`)."""
+        out = [self._get(t, config) for t in trials]
+        missing = [i for i, o in enumerate(out) if o is None]
+        if missing:
+            todo = [trials[i] for i in missing]
+            for i, trial, progress in zip(missing, todo, _progress(todo, config), strict=True):
+                out[i] = trial_decisions(trial, config, progress)
+                with self._lock:
+                    self._entries[(id(trial), config)] = (weakref.ref(trial), out[i])
+                    while len(self._entries) > self.size:
+                        self._entries.popitem(last=False)
+        return out
+
+
+_MEMO = _Memo()
+
+
 def decisions(
     trials: list[Trial], config: NavigationConfig | None = None
 ) -> tuple[NavigationDecisions, dict]:
@@ -717,10 +766,9 @@ def decisions(
     if not trials:
         raise ValueError("no trials to convert")
     parts, per_trial = [], []
-    for trial, progress in zip(trials, _progress(trials, config), strict=True):
-        part, report = trial_decisions(trial, config, progress)
+    for part, report in _MEMO.decisions(trials, config):
         parts.append(part)
-        per_trial.append(report)
+        per_trial.append(copy.deepcopy(report))
     total = {
         "n_trials": len(trials),
         "n_samples": 0,
