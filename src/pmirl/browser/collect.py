@@ -35,8 +35,9 @@ from pmirl.report import spawn_seeds
 
 FIGURE_BUDGET_BYTES = 6_000_000
 """PNGs are embedded until their total reaches this (the page stays under 10 MB)."""
-WALK_BATCH = 64
-"""Trials whose agents walk in lockstep at a time (bounds memory; keeps the progress bar moving)."""
+WALK_BATCH = 512
+"""Trials whose agents walk in lockstep at a time (bounds memory: a row of path-grid arrays
+per walk; keeps the progress bar moving). The walks do not depend on it."""
 
 
 @dataclass
