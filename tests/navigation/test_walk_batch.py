@@ -16,7 +16,7 @@ from pmirl.navigation.decisions import NavigationConfig, _advance, _advance_rows
 from pmirl.navigation.lockstep import WalkJob, recorded_heading, walk_each, walk_many
 from pmirl.navigation.scenes import Scene, generate_scene
 from pmirl.navigation.simulate import synthetic_model
-from pmirl.navigation.walk_batch import _interp, sample_actions
+from pmirl.navigation.walk_batch import PolicyError, _interp, sample_actions
 
 
 def _modular(eta=40.0, rewards=(0.4, -0.3, 0.3)) -> ModularAgent:
@@ -132,10 +132,27 @@ def test_sample_actions_is_generator_choice():
         p = row / row.sum()
         expected.append(np.random.default_rng(s).choice(p.size, p=p))
     assert np.array_equal(drawn, expected)
-    with pytest.raises(ValueError, match="row 1"):
+    with pytest.raises(PolicyError, match="not a distribution") as error:
         sample_actions(np.array([[0.5, 0.5], [np.nan, 1.0]]), [rng, rng])
+    assert error.value.row == 1
     with pytest.raises(ValueError, match="not a distribution"):
         sample_actions(np.array([[-0.5, 1.5]]), [rng])
+
+
+class _Broken(RandomAgent):
+    """A random agent whose policy turns NaN from sample 3 of its walks on."""
+
+    def policy(self, data):
+        p = super().policy(data)
+        p[np.asarray(data.sample) >= 3] = np.nan
+        return p
+
+
+def test_a_broken_policy_names_the_walk():
+    scene = generate_scene(7)
+    jobs = [WalkJob(scene, RandomAgent(), 1, 20), WalkJob(scene, _Broken(), 2, 20, trial=5)]
+    with pytest.raises(ValueError, match="trial 5, task 0 at sample 3: the agent's policy"):
+        walk_many(jobs)
 
 
 def test_interp_rows_is_numpy_interp():

@@ -10,7 +10,8 @@ Pipeline of a walking study, one module each:
 - :mod:`~pmirl.navigation.evaluate`: agents compared on human decisions, cross-validation,
   module importance.
 - :mod:`~pmirl.navigation.simulate`: agents walking scenes; synthetic subjects with known
-  parameters. :mod:`~pmirl.navigation.lockstep` walks many of them at once;
-  :mod:`~pmirl.navigation.walk_features` is the walker's state as module features.
+  parameters. :mod:`~pmirl.navigation.lockstep` walks many of them at once, as the rows of
+  :mod:`~pmirl.navigation.walk_batch`'s arrays (``walk_each``: one environment each, the
+  reference); :mod:`~pmirl.navigation.walk_features` is the walker's state as module features.
 - :mod:`~pmirl.navigation.env`: the Gymnasium environment ``pmirl/Navigation-v0``.
 """

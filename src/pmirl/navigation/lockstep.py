@@ -32,7 +32,7 @@ from pmirl.navigation.agents import Agent
 from pmirl.navigation.decisions import NavigationConfig
 from pmirl.navigation.env import STEP_LENGTH_M, NavigationEnv
 from pmirl.navigation.scenes import Scene
-from pmirl.navigation.walk_batch import WalkBatch, sample_actions
+from pmirl.navigation.walk_batch import PolicyError, WalkBatch, sample_actions
 from pmirl.navigation.walk_features import (
     WalkFeatures,
     batch_decisions,
@@ -309,7 +309,14 @@ class _Rows:
             else:
                 policy = np.asarray(job.agent.policy(decisions))
                 rngs = [self.walks[r]["rng"] for r in rows]
-                actions[rows] = sample_actions(policy, rngs)
+                try:
+                    actions[rows] = sample_actions(policy, rngs)
+                except PolicyError as error:
+                    bad = self.jobs[self.walks[rows[error.row]]["job"]]
+                    raise ValueError(
+                        f"walk of subject {bad.subject}, trial {bad.trial}, task {bad.task} at "
+                        f"sample {int(state['t'][rows[error.row]])}: {error}"
+                    ) from None
         return actions
 
 

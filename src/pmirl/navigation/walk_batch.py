@@ -335,27 +335,35 @@ def _interp(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, last: np.ndarray) -> 
     return np.where(j < 0, fp[:, 0], y)
 
 
+class PolicyError(ValueError):
+    """A policy row that is not a distribution (:func:`sample_actions`); ``row`` is its index."""
+
+    def __init__(self, row: int, values: list[float]) -> None:
+        super().__init__(f"the agent's policy is not a distribution: {values}")
+        self.row = row
+
+
 def sample_actions(policy: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
     """One action per row of ``policy [R, A]``, drawn as ``rng.choice(A, p=row / row.sum())``
     draws it with the row's generator (one ``random()`` each), bit for bit.
 
     Raises:
-        ValueError: a row has NaN or negative probabilities, or does not sum to 1 after the
-            normalisation (what :meth:`numpy.random.Generator.choice` refuses).
+        PolicyError: a row has NaN or negative probabilities, or does not sum to 1 after the
+            normalisation (what :meth:`numpy.random.Generator.choice` refuses); no generator
+            has been drawn from.
     """
     p = np.ascontiguousarray(policy, dtype=np.float64)
-    p = p / p.sum(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = p / p.sum(axis=1, keepdims=True)
     total = p.sum(axis=1)
     bad = np.isnan(total) | (p < 0).any(axis=1) | (np.abs(total - 1.0) > _CHOICE_ATOL)
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
-        raise ValueError(
-            f"the agent's policy of walk row {row} is not a distribution: {policy[row].tolist()}"
-        )
+        raise PolicyError(row, np.asarray(policy)[row].tolist())
     cdf = np.cumsum(p, axis=1)
     cdf = cdf / cdf[:, -1:]
     u = np.array([rng.random() for rng in rngs])
     return (cdf <= u[:, None]).sum(axis=1)
 
 
-__all__ = ["WalkBatch", "batch_decisions", "sample_actions"]
+__all__ = ["PolicyError", "WalkBatch", "batch_decisions", "sample_actions"]
