@@ -424,3 +424,25 @@ def test_decisions_remember_converted_trials(monkeypatch):
     c = make_trial(walk([0.0] * 6), targets=[(1, 1), (2, 2)], obstacles=[(0, 3)], number=1)
     decisions([c])  # an equal trial, another object
     assert calls[-1] is c
+
+
+def test_decision_memo_is_bounded_and_forgets_collected_trials():
+    import gc
+
+    from pmirl.navigation.decisions import _Memo
+
+    memo = _Memo(max_decisions=10)
+    config = NavigationConfig()
+    trials = [make_trial(walk([0.0] * 8), targets=[(1, 1)], number=i) for i in range(3)]
+    out = memo.decisions(trials, config)
+    assert [len(o[0]) for o in out] == [8, 8, 8]
+    assert len(memo._entries) == 1 and memo._held == 8  # 24 decisions > 10: two dropped
+    assert memo._get(trials[2], config) is out[2] and memo._get(trials[0], config) is None
+    memo = _Memo(max_decisions=100)
+    out = memo.decisions(trials, config)
+    assert len(memo._entries) == 3 and memo._held == 24
+    del trials[2], out
+    gc.collect()
+    memo.decisions([make_trial(walk([0.0] * 8), number=9)], config)  # purges the collected one
+    assert len(memo._entries) == 3 and memo._held == 24
+    assert all(memo._get(t, config) is not None for t in trials)

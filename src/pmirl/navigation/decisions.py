@@ -707,14 +707,17 @@ class _Memo:
 
     A trial is known by its identity (trials are frozen; a weak reference checks that the
     object is still the one converted, so a new trial at a recycled address is converted
-    afresh). At most ``size`` entries are kept, the least recently used dropped first.
-    Callers only see copies (:func:`concatenate_decisions` copies the parts; reports are
-    deep-copied).
+    afresh; a collected trial's entry is dropped). At most ``max_decisions`` decisions are
+    kept (about 300 bytes each with 7 actions and 3 columns), the least recently used trials
+    dropped first. Callers only see copies (:func:`concatenate_decisions` copies the parts;
+    reports are deep-copied).
     """
 
-    def __init__(self, size: int = 20000) -> None:
-        self.size = size
+    def __init__(self, max_decisions: int = 500_000) -> None:
+        self.max_decisions = max_decisions
         self._entries: OrderedDict[tuple, tuple] = OrderedDict()
+        self._held = 0
+        self._gone: list[tuple] = []  # keys of trials garbage-collected since
         self._lock = threading.Lock()
 
     def _get(self, trial: Trial, config: NavigationConfig):
@@ -735,11 +738,26 @@ class _Memo:
             todo = [trials[i] for i in missing]
             for i, trial, progress in zip(missing, todo, _progress(todo, config), strict=True):
                 out[i] = trial_decisions(trial, config, progress)
-                with self._lock:
-                    self._entries[(id(trial), config)] = (weakref.ref(trial), out[i])
-                    while len(self._entries) > self.size:
-                        self._entries.popitem(last=False)
+                self._put(trial, config, out[i])
         return out
+
+    def _put(self, trial: Trial, config: NavigationConfig, entry: tuple) -> None:
+        key = (id(trial), config)
+        gone = self._gone  # the callback only records: it may run inside the lock (GC)
+        with self._lock:
+            while gone:  # drop the entries of collected trials (not a new one at that id)
+                dead_key = gone.pop()
+                dead = self._entries.get(dead_key)
+                if dead is not None and dead[0]() is None:
+                    del self._entries[dead_key]
+                    self._held -= len(dead[1][0])
+            old = self._entries.pop(key, None)
+            self._held -= 0 if old is None else len(old[1][0])
+            self._entries[key] = (weakref.ref(trial, lambda _: gone.append(key)), entry)
+            self._held += len(entry[0])
+            while self._held > self.max_decisions and len(self._entries) > 1:
+                _, (_, dropped) = self._entries.popitem(last=False)
+                self._held -= len(dropped[0])
 
 
 _MEMO = _Memo()

@@ -125,21 +125,27 @@ class WalkJob:
             raise ValueError(f"sampling must be one of {SAMPLING}, got {self.sampling!r}")
 
 
+def _started(job: WalkJob, config: NavigationConfig) -> tuple[np.random.Generator, NavigationEnv]:
+    """A walk's generator and its environment, reset (the reset takes one draw)."""
+    seed = job.seed
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    env = NavigationEnv(
+        job.scene,
+        action_set=config.actions,
+        step_length=job.step_length,
+        max_steps=job.max_steps,
+        **(job.env_options or {}),
+    )
+    env.reset(seed=int(rng.integers(2**31)))
+    return rng, env
+
+
 class _Walker:
     """A walk in progress: its generator, environment, feature tracker and counts."""
 
     def __init__(self, job: WalkJob, config: NavigationConfig) -> None:
         self.job = job
-        seed = job.seed
-        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self.env = NavigationEnv(
-            job.scene,
-            action_set=config.actions,
-            step_length=job.step_length,
-            max_steps=job.max_steps,
-            **(job.env_options or {}),
-        )
-        self.env.reset(seed=int(self.rng.integers(2**31)))
+        self.rng, self.env = _started(job, config)
         self.tracker = WalkFeatures(job.scene, config, job.step_length)
         self.tracker.append(self.env.position)
         self.actions: list[int] = []
@@ -253,17 +259,7 @@ class _Rows:
         """Load job ``indices[i]`` (of queue ``queues[i]``) into ``rows[i]`` (None: a new row)."""
         envs = []
         for row, q, i in zip(rows, queues, indices, strict=True):
-            job = self.jobs[i]
-            rng = job.seed if isinstance(job.seed, np.random.Generator) else None
-            rng = rng if rng is not None else np.random.default_rng(job.seed)
-            env = NavigationEnv(
-                job.scene,
-                action_set=self.config.actions,
-                step_length=job.step_length,
-                max_steps=job.max_steps,
-                **(job.env_options or {}),
-            )
-            env.reset(seed=int(rng.integers(2**31)))
+            rng, env = _started(self.jobs[i], self.config)
             envs.append(env)
             walk = {"job": i, "queue": q, "rng": rng, "positions": [env.position.tolist()]}
             walk["actions"] = []
