@@ -1,15 +1,20 @@
 """Many walks in lockstep: one agent call per step for all the walks an agent makes.
 
 :func:`pmirl.navigation.simulate.walk` asks its agent for one decision per step, and a walk's
-Python overhead (the agent's Q values, the policy, building the decision) is most of its cost.
-:func:`walk_many` advances many walks together: at each step the states of all walks that
+Python overhead (the agent's Q values, the policy, building the decision, the environment's
+step) is most of its cost. :func:`walk_many` advances many walks together: every walk in
+progress is a row of one :class:`pmirl.navigation.walk_batch.WalkBatch` (the environment's
+dynamics and the fit's features computed for all rows at once), at each step the rows that
 share an agent (the same object) and a sampling become one
 :class:`pmirl.navigation.decisions.NavigationDecisions`
-(:func:`pmirl.navigation.walk_features.decisions_of`), the agent scores them in one call, and each
-walk then picks its action with its own random generator. Every number of a walk is computed
-element by element, row by row, so each walk is the same, bit for bit, as when it walks alone
-(:func:`walk_many` of one job is :func:`pmirl.navigation.simulate.walk`; the tests compare
-batches with single walks).
+(:func:`pmirl.navigation.walk_features.batch_decisions`), the agent scores them in one call, and
+each walk then picks its action with its own random generator. :func:`walk_each` does the same
+with one :class:`pmirl.navigation.env.NavigationEnv` and one
+:class:`pmirl.navigation.walk_features.WalkFeatures` per walk: the reference. Every number of
+a walk is computed element by element, row by row, so each walk is the same, bit for bit, as
+when it walks alone and as :func:`walk_each` makes it (:func:`walk_many` of one job is
+:func:`pmirl.navigation.simulate.walk`; the tests compare batches with single walks and the two
+engines).
 
 Walks whose ``seed`` is the *same* :class:`numpy.random.Generator` consume it one after
 another, as they would in a loop (a synthetic subject's trials,
