@@ -105,18 +105,13 @@ def json_for_html(value) -> str:
 def _finite(value):
     """NaN and infinities as None (JSON has neither). Lists of plain floats (a trial's
     positions, a policy) take one comprehension, not a call per number."""
-    kind = type(value)
-    if kind is list or kind is tuple:
-        if all(type(v) is float for v in value):
-            return [v if math.isfinite(v) else None for v in value]
-        return [_finite(v) for v in value]
-    if kind is dict:
-        return {k: _finite(v) for k, v in value.items()}
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
         return {k: _finite(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
+        if all(type(v) is float for v in value):
+            return [v if math.isfinite(v) else None for v in value]
         return [_finite(v) for v in value]
     return value
 

@@ -313,6 +313,20 @@ def _advance_rows(cost: np.ndarray, free: int, ramp: np.ndarray) -> np.ndarray:
     return out
 
 
+def _progress_step(cost, free: int, ramp, grid_x, grid_z, position) -> tuple:
+    """One causal step of the tracked progress of every row (the loop body of
+    :func:`track_path_progress`): ``cost [R, G]`` advanced (:func:`_advance_rows`), plus the
+    distance from each row's ``position [R, 2]`` to its grid points ``(grid_x, grid_z) [R,
+    G]``, less its minimum; ``(new cost, index of the minimum [R])``."""
+    near = np.subtract(grid_x, position[:, :1])
+    np.hypot(near, np.subtract(grid_z, position[:, 1:]), out=near)
+    cost = _advance_rows(cost, free, ramp)
+    cost += near
+    best = cost.argmin(axis=1)
+    cost -= cost[np.arange(len(best)), best][:, None]
+    return cost, best
+
+
 def track_path_progress(
     path: np.ndarray,
     positions: np.ndarray,
@@ -425,13 +439,8 @@ def track_path_progress_many(
         index = np.zeros((len(group), lengths[0]), dtype=np.int64)
         for t in range(lengths[0]):
             k = int((lengths > t).sum())
-            near = np.subtract(gx[:k], position[:k, t, :1])
-            np.hypot(near, np.subtract(gz[:k], position[:k, t, 1:]), out=near)
-            step = _advance_rows(cost[:k], free, ramp[:k])
-            step += near
-            best = step.argmin(axis=1)
-            step -= step[np.arange(k), best][:, None]
-            cost[:k], index[:k, t] = step, best
+            step = (cost[:k], free, ramp[:k], gx[:k], gz[:k], position[:k, t])
+            cost[:k], index[:k, t] = _progress_step(*step)
         for r, (i, _, arc, _) in enumerate(group):
             out[i] = arc[index[r, : lengths[r]]]
     return out

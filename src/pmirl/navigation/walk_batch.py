@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pmirl.navigation.actions import heading_of, heading_vector
-from pmirl.navigation.decisions import NavigationConfig, _advance_rows
+from pmirl.navigation.decisions import NavigationConfig, _progress_step
 from pmirl.navigation.env import NavigationEnv
 from pmirl.navigation.walk_features import WalkFeatures, batch_decisions
 
@@ -193,15 +193,15 @@ class WalkBatch:
         """The new cost and progress of ``rows`` (all of them: no copies), sharing ``free``."""
         whole = len(rows) == len(self)
         take = (lambda a: a) if whole else (lambda a: a[rows])
-        p = self.position[rows]
-        near = np.subtract(take(self.grid_x), p[:, :1])
-        np.hypot(near, np.subtract(take(self.grid_z), p[:, 1:]), out=near)
-        cost = _advance_rows(take(self.cost), free, take(self.ramp))
-        cost += near
-        best = cost.argmin(axis=1)
-        pick = np.arange(len(rows))
-        cost -= cost[pick, best][:, None]
-        return cost, take(self.grid_arc)[pick, best]
+        cost, best = _progress_step(
+            take(self.cost),
+            free,
+            take(self.ramp),
+            take(self.grid_x),
+            take(self.grid_z),
+            self.position[rows],
+        )
+        return cost, take(self.grid_arc)[np.arange(len(rows)), best]
 
     def state_arrays(self) -> dict[str, np.ndarray]:
         """Every row's latest sample as :func:`batch_decisions` reads it: ``t``, position,
