@@ -1,3 +1,4 @@
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -422,8 +423,40 @@ def test_decisions_remember_converted_trials(monkeypatch):
     decisions([a], NavigationConfig(k_nearest=2))  # other settings: converted again
     assert calls == [a, b, a]
     c = make_trial(walk([0.0] * 6), targets=[(1, 1), (2, 2)], obstacles=[(0, 3)], number=1)
-    decisions([c])  # an equal trial, another object
-    assert calls[-1] is c
+    decisions([c])  # an equal trial in another object (the same data read again): known
+    assert calls == [a, b, a]
+    for changed in (
+        make_trial(walk([0.0] * 6), targets=[(1, 1), (2, 2)], obstacles=[(0, 3)], number=4),
+        make_trial(walk([0.0] * 6), targets=[(1, 1), (2, 2.5)], obstacles=[(0, 3)], number=1),
+        dataclasses.replace(a, source="elsewhere.data"),
+    ):
+        decisions([changed])  # another trial number, scene or source: converted
+        assert calls[-1] is changed
+    assert len(calls) == 6
+
+
+def test_decision_memo_follows_the_latest_trial_with_that_content():
+    """An entry lives while some trial object with its content does (the same data read
+    again keeps it), and goes when the last one is collected."""
+    import gc
+
+    from pmirl.navigation.decisions import _Memo
+
+    memo, config = _Memo(), NavigationConfig()
+    a = make_trial(walk([0.0] * 8), targets=[(1, 1)], number=1)
+    memo.decisions([a], config)
+    again = dataclasses.replace(a)  # equal, another object
+    assert memo._get(again, config) is not None  # now follows `again`
+    del a
+    gc.collect()
+    b, c = (make_trial(walk([0.0] * 8), number=n) for n in (2, 3))
+    memo.decisions([b], config)  # purges the dead
+    assert memo._get(again, config) is not None and len(memo._entries) == 2
+    del again
+    gc.collect()
+    memo.decisions([c], config)
+    assert len(memo._entries) == 2  # the entry of the collected content is gone
+    assert memo._get(b, config) is not None and memo._get(c, config) is not None
 
 
 def test_decision_memo_is_bounded_and_forgets_collected_trials():

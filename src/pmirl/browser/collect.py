@@ -29,6 +29,7 @@ from pmirl.browser.sources import SKIP_FOLDERS, ResultFile, find_results, resolv
 from pmirl.browser.walks import trial_walks
 from pmirl.data.io import read_trials
 from pmirl.data.trial import Trial
+from pmirl.fitting.pool import thread_map
 from pmirl.model import ModularModel
 from pmirl.navigation.decisions import NavigationConfig, decisions
 from pmirl.report import spawn_seeds
@@ -181,7 +182,7 @@ def trial_entry(
         "reflex": None,
     }
     if walked is not None:
-        entry["reflex"] = _walk_points(walked[1])
+        add_walks(entry, walked)
     if fitted is None:
         return entry
     pred = trial_predictions(trial, fitted.config, fitted.model, fitted.theta)
@@ -196,9 +197,27 @@ def trial_entry(
         "p": _r(pred["p"], 4),
         "q": _r(pred["q"], 4),
     }
-    if walked is not None and walked[0] is not None:
+    return entry
+
+
+def add_walks(entry: dict, walked: tuple[Trial | None, Trial]) -> dict:
+    """Put the agents' walks (:func:`pmirl.browser.walks.trial_walks`) into a trial's entry."""
+    entry["reflex"] = _walk_points(walked[1])
+    if walked[0] is not None:
         entry["modular"] = _walk_points(walked[0])
     return entry
+
+
+def all_walks(trials: list[Trial], covering: list, seeds, advance=None) -> list:
+    """:func:`pmirl.browser.walks.trial_walks` of every trial, :data:`WALK_BATCH` at a time;
+    ``advance(n)`` after each batch."""
+    out: list = []
+    for start in range(0, len(trials), WALK_BATCH):
+        batch = slice(start, start + WALK_BATCH)
+        out += trial_walks(trials[batch], covering[batch], seeds[batch])
+        if advance is not None:
+            advance(len(out) - start)
+    return out
 
 
 def figure_entries(folder: Path, budget: int = FIGURE_BUDGET_BYTES) -> tuple[list[dict], list]:
@@ -246,8 +265,10 @@ def collect(
         walks: compute the agents' walks.
         intervals: compute the parameters' intervals (:func:`fit_intervals`; JAX compiles
             the Hessian of each data size).
-        advance: progress callback, called once per trial (``set_total`` is called first
-            when it has one).
+        advance: progress callback, called once per trial's predictions and with the count
+            of each batch of trials walked (``set_total`` is called first when it has one).
+            The walks run in a thread beside the rest (:func:`pmirl.fitting.pool.thread_map`;
+            ``PMIRL_THREADS=1``: one after the other); nothing depends on it.
         drop_first, drop_last: samples cut at the start / end of each trial when reading the
             data (``None``: the readers' default, the thesis's 5 and 15).
 
@@ -266,25 +287,34 @@ def collect(
     trials = sorted(trials, key=lambda t: (_natural(t.subject), t.task, t.trial))
     fits = fitted_models(same)
     if advance is not None and hasattr(advance, "set_total"):
-        advance.set_total(len(trials))
-    entries = []
+        advance.set_total(len(trials) * (2 if walks else 1))
     seeds = spawn_seeds(seed, len(trials))
     covering = [next((f for f in fits if f.covers(trial)), None) for trial in trials]
-    for start in range(0, len(trials), WALK_BATCH):
-        batch = slice(start, start + WALK_BATCH)
-        walked = trial_walks(trials[batch], covering[batch], seeds[batch]) if walks else None
-        for k, (trial, fitted) in enumerate(zip(trials[batch], covering[batch], strict=True)):
-            entry = trial_entry(trial, fitted, walked[k] if walked else None)
-            entry["source"] = entry["source"].replace(f"{root}/", "")  # shorter: in the data
-            entries.append(entry)
-            if advance is not None:
-                advance()
     other = [r.label for r in results if r not in same]
     notes = list(skipped) + [
         f"{label}: computed on other data; shown in the study views only" for label in other
     ]
-    parameters = parameter_rows(results, fits, trials, intervals, notes)
-    figures, figure_notes = figure_entries(folder)
+
+    def views() -> tuple:
+        entries = []
+        for trial, fitted in zip(trials, covering, strict=True):
+            entry = trial_entry(trial, fitted)
+            entry["source"] = entry["source"].replace(f"{root}/", "")  # shorter: in the data
+            entries.append(entry)
+            if advance is not None:
+                advance()
+        parameters = parameter_rows(results, fits, trials, intervals, notes)
+        return entries, parameters, figure_entries(folder)
+
+    def walk() -> list | None:
+        return all_walks(trials, covering, seeds, advance) if walks else None
+
+    # the walks (large NumPy steps, mostly without Python's lock) beside the rest
+    walked, (entries, parameters, (figures, figure_notes)) = thread_map(
+        lambda job: job(), [walk, views]
+    )
+    for entry, pair in zip(entries, walked or (), strict=False):
+        add_walks(entry, pair)
     first = fits[0].config if fits else NavigationConfig()
     return {
         "title": f"pmirl study: {folder.resolve().name}",

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import html
 import json
-import math
 from pathlib import Path
 
 from pmirl.atomic import atomic_write_text
@@ -95,25 +94,36 @@ BODY = """
 
 def json_for_html(value) -> str:
     """``value`` as JSON that is safe inside a ``<script>`` element (``<``, ``>``, ``&`` and
-    the line separators escaped; ``JSON.parse`` restores them)."""
-    text = json.dumps(value, separators=(",", ":"), allow_nan=False)
+    the line separators escaped; ``JSON.parse`` restores them); NaN and infinities as
+    ``null`` (JSON has neither)."""
+    text = _dumps(value)
     for char, escape in (("<", "\\u003c"), (">", "\\u003e"), ("&", "\\u0026")):
         text = text.replace(char, escape)
     return text.replace("\u2028", "\\u2028").replace("\u2029", "\\u2029")
 
 
-def _finite(value):
-    """NaN and infinities as None (JSON has neither). Lists of plain floats (a trial's
-    positions, a policy) take one comprehension, not a call per number."""
+def _dumps(value) -> str:
+    """Compact JSON of ``value`` with NaN and infinities as ``null`` (the text ``json.dumps``
+    gives of ``value`` with them replaced by None). A part without them is written by
+    ``json`` in one call (the C encoder); only the containers that hold one are taken apart,
+    so a page's hundreds of thousands of numbers are not visited one call each in Python."""
+    try:
+        return json.dumps(value, separators=(",", ":"), allow_nan=False)
+    except ValueError:  # a NaN or an infinity somewhere inside
+        pass
     if isinstance(value, float):
-        return value if math.isfinite(value) else None
+        return "null"
     if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
+        items = (_key(k) + _dumps(v) for k, v in value.items())
+        return "{" + ",".join(items) + "}"
     if isinstance(value, list | tuple):
-        if all(type(v) is float for v in value):
-            return [v if math.isfinite(v) else None for v in value]
-        return [_finite(v) for v in value]
-    return value
+        return "[" + ",".join(_dumps(v) for v in value) + "]"
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def _key(key) -> str:
+    """A dict key as ``json.dumps`` writes it, with its colon."""
+    return json.dumps({key: 0}, separators=(",", ":"))[1:-2]
 
 
 def render(content: dict) -> str:
@@ -124,7 +134,7 @@ def render(content: dict) -> str:
         '<link rel="icon" href="data:,">\n'
         f"<style>{STYLE}</style>\n</head>\n<body>\n{BODY}\n"
         '<script type="application/json" id="pmirl-data">'
-        f"{json_for_html(_finite(content))}</script>\n"
+        f"{json_for_html(content)}</script>\n"
         f"<script>{SCRIPT}</script>\n</body>\n</html>\n"
     )
 

@@ -1,7 +1,7 @@
 """What the fitted model says at every decision of a trial: probabilities and module Q values.
 
 For each decision (:func:`pmirl.navigation.decisions.trial_decisions`, the same decisions the
-fit used) the page shows
+fit used, converted once: :func:`~pmirl.navigation.decisions.remembered_decisions`) the page shows
 
 - the probability of each action under the fitted softmax policy (thesis eq. 2.3), and so the
   probability of the action the human took;
@@ -16,7 +16,7 @@ import numpy as np
 
 from pmirl.data.trial import Trial
 from pmirl.model import ModularModel, q_from_arrays
-from pmirl.navigation.decisions import NavigationConfig, trial_decisions
+from pmirl.navigation.decisions import NavigationConfig, remembered_decisions
 
 
 def module_q_values(model: ModularModel, theta: np.ndarray, features) -> tuple[np.ndarray, float]:
@@ -50,7 +50,7 @@ def trial_predictions(
         ``turn [N]`` (observed turn, degrees), ``heading [N]``
         (compass degrees) and ``report`` (the decisions' counts).
     """
-    data, report = trial_decisions(trial, config)
+    data, report = remembered_decisions(trial, config)
     if len(data) == 0:
         n_actions = config.actions.n_actions
         return {

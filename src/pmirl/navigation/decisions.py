@@ -39,6 +39,7 @@ and counted; ``exclude_beyond_range=True`` drops them instead.
 from __future__ import annotations
 
 import copy
+import hashlib
 import threading
 import weakref
 from collections import OrderedDict
@@ -313,13 +314,25 @@ def _advance_rows(cost: np.ndarray, free: int, ramp: np.ndarray) -> np.ndarray:
     return out
 
 
+def _distance(dx: np.ndarray, dz: np.ndarray) -> np.ndarray:
+    """``sqrt(dx ** 2 + dz ** 2)``, the tracker's distance to its grid points, computed in
+    ``dx`` (overwritten). A quarter of the time of ``np.hypot`` (glibc's careful hypot: 22 ns
+    an element here against 5 ns), which the progress tracking spent 40% of its time in; it
+    differs from it in the last bit in about one case in six, and guards against an overflow
+    that metres cannot reach. Every tracker (:func:`track_path_progress`, the walks' rows, one
+    walk's :class:`~pmirl.navigation.walk_features.WalkFeatures`) uses it, so they agree bit
+    for bit."""
+    np.multiply(dx, dx, out=dx)
+    dx += dz * dz
+    return np.sqrt(dx, out=dx)
+
+
 def _progress_step(cost, free: int, ramp, grid_x, grid_z, position) -> tuple:
     """One causal step of the tracked progress of every row (the loop body of
     :func:`track_path_progress`): ``cost [R, G]`` advanced (:func:`_advance_rows`), plus the
     distance from each row's ``position [R, 2]`` to its grid points ``(grid_x, grid_z) [R,
     G]``, less its minimum; ``(new cost, index of the minimum [R])``."""
-    near = np.subtract(grid_x, position[:, :1])
-    np.hypot(near, np.subtract(grid_z, position[:, 1:]), out=near)
+    near = _distance(np.subtract(grid_x, position[:, :1]), np.subtract(grid_z, position[:, 1:]))
     cost = _advance_rows(cost, free, ramp)
     cost += near
     best = cost.argmin(axis=1)
@@ -375,7 +388,7 @@ def track_path_progress(
     points, arc = _resample(path, resolution_m)
     spacing = arc[1] - arc[0]
     free = int(np.floor(free_advance_m / spacing + 1e-9))
-    dist = np.hypot(*(positions[:, None, :] - points[None, :, :]).transpose(2, 0, 1))  # [T, G]
+    dist = _distance(*(points[None, :, :] - positions[:, None, :]).transpose(2, 0, 1))  # [T, G]
     cost = np.full(arc.size, np.inf)
     cost[0] = 0.0
     index = np.empty(n, dtype=np.int64)
@@ -709,60 +722,98 @@ def concatenate_decisions(parts: list[NavigationDecisions]) -> NavigationDecisio
     )
 
 
-class _Memo:
-    """The decisions of trials already converted (:func:`trial_decisions`), by trial object
-    and settings: a study's commands convert the same trials again and again (each figure,
-    each fold's tasks and subjects), and the progress along the path is most of the cost.
+def content_key(trial: Trial) -> bytes:
+    """A digest of everything of ``trial`` (identity, samples, scene, source, meta): the
+    same for the same trial read again."""
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(repr((trial.subject, trial.trial, trial.task, trial.source)).encode())
+    digest.update(repr(sorted(trial.meta.items(), key=lambda kv: str(kv[0]))).encode())
+    for name in _TRIAL_ARRAYS:
+        value = getattr(trial, name)
+        if value is None:
+            digest.update(b"none")
+            continue
+        value = np.ascontiguousarray(value)
+        digest.update(f"{name}{value.dtype.str}{value.shape}".encode())
+        digest.update(value.tobytes())
+    return digest.digest()
 
-    A trial is known by its identity (trials are frozen; a weak reference checks that the
-    object is still the one converted, so a new trial at a recycled address is converted
-    afresh; a collected trial's entry is dropped). At most ``max_decisions`` decisions are
-    kept (about 300 bytes each with 7 actions and 3 columns), the least recently used trials
-    dropped first. Callers only see copies (:func:`concatenate_decisions` copies the parts;
-    reports are deep-copied).
+
+_TRIAL_ARRAYS = (
+    "t",
+    "position",
+    "heading_deg",
+    "targets",
+    "target_removed_at",
+    "obstacles",
+    "obstacle_removed_at",
+    "path",
+    "end",
+    "target_radius",
+    "obstacle_radius",
+)
+
+
+class _Memo:
+    """The decisions of trials already converted (:func:`trial_decisions`), by trial content
+    and settings: a study's commands convert the same trials again and again (each figure,
+    each fold's tasks and subjects; the study page, which reads the data again), and the
+    progress along the path is most of the cost.
+
+    A trial is known by its content (:func:`content_key`), so the same data read again is
+    not converted again. An entry lives while a trial object with that content does (a weak
+    reference to the latest such object; when it is collected the entry is dropped), and at
+    most ``max_decisions`` decisions are kept (about 300 bytes each with 7 actions and 3
+    columns), the least recently used trials dropped first. Callers only see copies
+    (:func:`concatenate_decisions` copies the parts; reports are deep-copied).
     """
 
     def __init__(self, max_decisions: int = 500_000) -> None:
         self.max_decisions = max_decisions
-        self._entries: OrderedDict[tuple, tuple] = OrderedDict()
+        self._entries: OrderedDict[tuple, list] = OrderedDict()
         self._held = 0
-        self._gone: list[tuple] = []  # keys of trials garbage-collected since
+        self._gone: list[tuple] = []  # keys whose latest trial was garbage-collected since
         self._lock = threading.Lock()
 
-    def _get(self, trial: Trial, config: NavigationConfig):
-        key = (id(trial), config)
+    def _get(self, trial: Trial, config: NavigationConfig, key: tuple | None = None):
+        key = (content_key(trial), config) if key is None else key
         with self._lock:
             entry = self._entries.get(key)
-            if entry is None or entry[0]() is not trial:
+            if entry is None:
                 return None
+            if entry[0]() is not trial:  # the same content in another object: follow it
+                entry[0] = self._ref(trial, key)
             self._entries.move_to_end(key)
             return entry[1]
+
+    def _ref(self, trial: Trial, key: tuple) -> weakref.ref:
+        gone = self._gone  # the callback only records: it may run inside the lock (GC)
+        return weakref.ref(trial, lambda _: gone.append(key))
 
     def decisions(self, trials: list[Trial], config: NavigationConfig) -> list[tuple]:
         """``(decisions, report)`` of each trial, converting those not known yet together
         (their progress in one :func:`track_path_progress_many`)."""
-        out = [self._get(t, config) for t in trials]
+        keys = [(content_key(t), config) for t in trials]
+        out = [self._get(t, config, k) for k, t in zip(keys, trials, strict=True)]
         missing = [i for i, o in enumerate(out) if o is None]
         if missing:
             todo = [trials[i] for i in missing]
             for i, trial, progress in zip(missing, todo, _progress(todo, config), strict=True):
                 out[i] = trial_decisions(trial, config, progress)
-                self._put(trial, config, out[i])
+                self._put(keys[i], trial, out[i])
         return out
 
-    def _put(self, trial: Trial, config: NavigationConfig, entry: tuple) -> None:
-        key = (id(trial), config)
-        gone = self._gone  # the callback only records: it may run inside the lock (GC)
+    def _put(self, key: tuple, trial: Trial, entry: tuple) -> None:
         with self._lock:
-            while gone:  # drop the entries of collected trials (not a new one at that id)
-                dead_key = gone.pop()
+            while self._gone:  # drop the entries whose latest trial was collected
+                dead_key = self._gone.pop()
                 dead = self._entries.get(dead_key)
                 if dead is not None and dead[0]() is None:
                     del self._entries[dead_key]
                     self._held -= len(dead[1][0])
             old = self._entries.pop(key, None)
             self._held -= 0 if old is None else len(old[1][0])
-            self._entries[key] = (weakref.ref(trial, lambda _: gone.append(key)), entry)
+            self._entries[key] = [self._ref(trial, key), entry]
             self._held += len(entry[0])
             while self._held > self.max_decisions and len(self._entries) > 1:
                 _, (_, dropped) = self._entries.popitem(last=False)
@@ -818,6 +869,15 @@ def decisions(
             f"{total['excluded']}; does the subject move?): {names}"
         )
     return concatenate_decisions(parts), {"total": total, "per_trial": per_trial}
+
+
+def remembered_decisions(
+    trial: Trial, config: NavigationConfig | None = None
+) -> tuple[NavigationDecisions, dict]:
+    """:func:`trial_decisions` of one trial through the memo of :func:`decisions` (converted
+    once per content and settings; a copy, and no error for a trial without decisions)."""
+    part, report = _MEMO.decisions([trial], config or NavigationConfig())[0]
+    return concatenate_decisions([part]), copy.deepcopy(report)
 
 
 def summary(report: dict) -> str:

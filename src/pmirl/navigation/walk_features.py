@@ -21,6 +21,7 @@ from pmirl.navigation.decisions import (
     NavigationConfig,
     NavigationDecisions,
     _advance,
+    _distance,
     _resample,
     path_arc_length,
     path_points,
@@ -163,7 +164,7 @@ class WalkFeatures:
         self._positions.append(p)
         if self._grid is not None:
             points, arc = self._grid
-            cost = _advance(self._cost, self._free, self._slope) + np.hypot(*(points - p).T)
+            cost = _advance(self._cost, self._free, self._slope) + _distance(*(points - p).T)
             best = int(cost.argmin())
             self._cost = cost - cost[best]
             self.progress = float(arc[best])
