@@ -85,6 +85,30 @@ def test_profile_eta_matches_a_dense_search(task_data):
     assert capped[0] == pytest.approx(1.0)
 
 
+def test_profile_eta_converges_in_a_few_steps(task_data, monkeypatch):
+    """Newton overshooting just past the far end of the bracket is followed by the false
+    position, not by ~25 halvings: a whole weight grid takes a handful of derivative calls,
+    and each end point is the optimum of its ray (derivative 0, or on a bound)."""
+    from pmirl.navigation import surface
+
+    model = fixed_discount_model([0.2, 0.15, 0.6], 1000.0)
+    phi = module_values(model, task_data.demos)
+    w = weight_grid(0.05)["weights"]
+    upper = 1000.0 / np.abs(w).max(axis=1)
+    calls = []
+    original = surface.ray_derivatives
+    monkeypatch.setattr(
+        surface, "ray_derivatives", lambda *args: calls.append(1) or original(*args)
+    )
+    eta, _ = profile_eta(phi, task_data.actions, w, upper, start=np.full(len(w), 30.0))
+    assert len(calls) <= 12
+    _, d1, d2 = original(phi, task_data.actions, w, eta)
+    inside = (eta > 0) & (eta < upper)
+    assert inside.sum() > len(w) // 2
+    # within the tolerance of the optimum: |d1 / d2| is the distance Newton still sees
+    assert (np.abs(d1[inside] / d2[inside]) <= 1e-6 * (1 + eta[inside])).all()
+
+
 def test_second_differences_detect_convexity():
     grid = weight_grid(0.1)
     concave = -((grid["x"] - 0.3) ** 2) - 2 * (grid["y"] - 0.2) ** 2

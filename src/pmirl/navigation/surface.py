@@ -95,8 +95,11 @@ def ray_derivatives(
 
     Computed by one compiled JAX function (:func:`_ray`, fused: no ``[P, N, A]`` array is
     kept; with NumPy each of a dozen such temporaries of a 128-vector chunk on a 22-subject
-    task took 200 MB, and the figure was 24 times slower). The vectors are padded to a power
-    of two (at least 8), so a task compiles a handful of shapes.
+    task took 200 MB, and the figure was 24 times slower), over blocks of
+    :data:`RAY_BLOCK` decisions at a time (the block's temporaries stay in the cache: twice as
+    fast as the whole ``[P, N, A]`` at once on 128 vectors x 14,000 decisions, the sums equal
+    to 1e-15 relative). The vectors are padded to a power of two (at least 8), so a task
+    compiles a handful of shapes.
     """
     weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
     eta = np.broadcast_to(np.asarray(eta, dtype=np.float64), (weights.shape[0],))
@@ -112,10 +115,13 @@ def ray_derivatives(
     return tuple(np.asarray(o)[:size] for o in out)  # type: ignore[return-value]
 
 
-@jax.jit
-def _ray(phi, actions, weights, eta):
-    """:func:`ray_derivatives` of ``weights [P, M]`` and ``eta [P]`` (no padding)."""
-    q = (phi[None] * weights[:, None, None, :]).sum(axis=-1)  # [P, N, A], fused
+RAY_BLOCK = 1024
+"""Decisions per block of :func:`_ray` (256 to 2048 were within 10% of each other)."""
+
+
+def _ray_terms(phi, actions, weights, eta, mask):
+    """The three sums of :func:`ray_derivatives` over one block (``mask``: real decisions)."""
+    q = (phi[None] * weights[:, None, None, :]).sum(axis=-1)  # [P, B, A], fused
     z = eta[:, None, None] * q
     top = z.max(axis=2, keepdims=True)
     lse = jnp.log(jnp.exp(z - top).sum(axis=2)) + top[..., 0]
@@ -123,8 +129,35 @@ def _ray(phi, actions, weights, eta):
     chosen = jnp.take_along_axis(q, actions[None, :, None], axis=2)[..., 0]
     mean = (p * q).sum(axis=2)
     var = (p * (q - mean[..., None]) ** 2).sum(axis=2)
-    ll = (eta[:, None] * chosen - lse).sum(axis=1)
-    return ll, (chosen - mean).sum(axis=1), -var.sum(axis=1)
+    return (
+        ((eta[:, None] * chosen - lse) * mask).sum(axis=1),
+        ((chosen - mean) * mask).sum(axis=1),
+        -(var * mask).sum(axis=1),
+    )
+
+
+@jax.jit
+def _ray(phi, actions, weights, eta):
+    """:func:`ray_derivatives` of ``weights [P, M]`` and ``eta [P]`` (no padding of the
+    vectors): the decisions padded to whole blocks (masked) and summed block by block."""
+    n = phi.shape[0]
+    blocks = max(1, -(-n // RAY_BLOCK))
+    pad = blocks * RAY_BLOCK - n
+    mask = jnp.concatenate([jnp.ones(n), jnp.zeros(pad)]).reshape(blocks, RAY_BLOCK)
+    phi = jnp.concatenate([phi, jnp.zeros((pad, *phi.shape[1:]))])
+    actions = jnp.concatenate([actions, jnp.zeros(pad, actions.dtype)])
+
+    def add(total, block):
+        sums = _ray_terms(block[0], block[1], weights, eta, block[2])
+        return tuple(t + b for t, b in zip(total, sums, strict=True))
+
+    zero = jnp.zeros(weights.shape[0])
+    total, _ = jax.lax.scan(
+        lambda carry, block: (add(carry, block), None),
+        (zero, zero, zero),
+        (phi.reshape(blocks, RAY_BLOCK, *phi.shape[1:]), actions.reshape(blocks, -1), mask),
+    )
+    return total
 
 
 def profile_eta(
@@ -139,9 +172,13 @@ def profile_eta(
     """The eta in ``[0, upper]`` maximising eq. 2.5 along each ray ``eta * w`` (concave in eta).
 
     Safeguarded Newton: the bracket ``[lo, hi]`` shrinks with the sign of the derivative; a
-    Newton step that leaves it is replaced by bisection, one beyond ``upper`` by ``upper``
-    itself (where the search stops if the likelihood still rises). ``eta = 0`` when the
-    likelihood falls from the start (the direction predicts worse than uniform choice).
+    Newton step that leaves it is replaced by the false-position point of the bracket (the
+    root of the derivative's secant through both ends; bisection while the derivative at
+    ``hi`` is not known yet), one beyond ``upper`` by ``upper`` itself (where the search stops
+    if the likelihood still rises). ``eta = 0`` when the likelihood falls from the start (the
+    direction predicts worse than uniform choice). Newton from one side of the optimum often
+    lands just beyond the other end of the bracket; bisection from there needed ~25 halvings
+    to the tolerance, the false position lands next to the optimum.
 
     Returns:
         ``(eta, ll)``, each ``[P]``.
@@ -149,12 +186,11 @@ def profile_eta(
     weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
     size = weights.shape[0]
     upper = np.broadcast_to(np.asarray(upper, dtype=np.float64), (size,)).copy()
-    # At eta = 0 the policy is uniform: d1 = sum_t q_t[a_t] - mean_a q_t, no exponentials.
-    n, a, m = phi.shape
-    q0 = phi.reshape(n * a, m) @ weights.T
-    q0 = q0.T.reshape(size, n, a)
-    d1_zero = (q0[:, np.arange(n), actions] - q0.mean(axis=2)).sum(axis=1)
+    # At eta = 0 the policy is uniform: d1 = sum_t (phi_t[a_t] - mean_a phi_t) @ w, linear in w
+    n = phi.shape[0]
+    d1_zero = weights @ (phi[np.arange(n), actions] - phi.mean(axis=1)).sum(axis=0)
     lo, hi = np.zeros(size), upper.copy()
+    d1_lo, d1_hi = d1_zero.copy(), np.full(size, np.nan)  # the derivative at lo and at hi
     eta = 0.5 * upper if start is None else np.clip(np.asarray(start, float), 0.0, upper)
     done = d1_zero <= 0
     eta[done] = 0.0
@@ -164,19 +200,26 @@ def profile_eta(
             break
         e = eta[live]
         _, d1, d2 = ray_derivatives(phi, actions, weights[live], e)
-        lo_l = np.where(d1 > 0, e, lo[live])
-        hi_l = np.where(d1 < 0, e, hi[live])
+        rises, falls = d1 > 0, d1 < 0
+        lo_l, hi_l = np.where(rises, e, lo[live]), np.where(falls, e, hi[live])
+        f_lo, f_hi = np.where(rises, d1, d1_lo[live]), np.where(falls, d1, d1_hi[live])
         at_top = (e >= upper[live]) & (d1 >= 0)
         with np.errstate(divide="ignore", invalid="ignore"):
             new = np.where(d2 < 0, e - d1 / d2, np.inf)
-        new = np.where((new >= upper[live]) & (d1 > 0), upper[live], new)
-        bisect = ~((new > lo_l) & (new < hi_l)) & ~(new == upper[live])
-        new = np.where(bisect, 0.5 * (lo_l + hi_l), new)
+            secant = lo_l - f_lo * (hi_l - lo_l) / (f_hi - f_lo)
+        new = np.where((new >= upper[live]) & rises, upper[live], new)
+        outside = ~((new > lo_l) & (new < hi_l)) & ~(new == upper[live])
+        # the secant is inside the bracket (f_lo > 0 > f_hi) up to rounding: at an end when
+        # the optimum is that close to it (then Newton from there finishes)
+        secant = np.clip(secant, lo_l, hi_l)
+        known = np.isfinite(f_hi) & np.isfinite(secant)
+        new = np.where(outside, np.where(known, secant, 0.5 * (lo_l + hi_l)), new)
         step = np.abs(new - e) <= tol * (1.0 + e)
         narrow = hi_l - lo_l <= tol * (1.0 + e)
         finished = at_top | step | narrow
         new = np.where(at_top, upper[live], new)
         eta[live], lo[live], hi[live] = new, lo_l, hi_l
+        d1_lo[live], d1_hi[live] = f_lo, f_hi
         done[live[finished]] = True
     ll, _, _ = ray_derivatives(phi, actions, weights, eta)
     return eta, ll
