@@ -109,6 +109,35 @@ def test_array_engine_with_a_shared_generator():
         _same(a, b)
 
 
+def test_walkers_that_ignore_the_state_walk_without_tracking(monkeypatch):
+    """The random walkers (alone on their generators) walk in a batch of their own that does
+    not track the progress along the path; a random walker sharing a generator with others
+    stays with them. The walks are those of the reference either way."""
+    from pmirl.navigation import lockstep
+
+    batches = []
+    original = lockstep._Rows
+
+    def recorded(jobs, config, members=None, track=True):
+        rows = original(jobs, config, members, track)
+        batches.append((track, sorted(members), [t._grid is None for t in rows.trackers.values()]))
+        return rows
+
+    monkeypatch.setattr(lockstep, "_Rows", recorded)
+    jobs = _jobs()
+    for a, b in zip(walk_many(jobs), walk_each(jobs), strict=True):
+        _same(a, b)
+    random = sorted(i for i, j in enumerate(jobs) if isinstance(j.agent, RandomAgent))
+    assert [(track, members) for track, members, _ in batches] == [
+        (True, sorted(set(range(len(jobs))) - set(random))),
+        (False, random),
+    ]
+    assert all(batches[1][2]) and not any(batches[0][2])  # no grid: nothing tracked
+    batches.clear()
+    walk_many(_jobs(shared_rng=True))
+    assert [track for track, *_ in batches] == [True]
+
+
 def test_array_engine_does_not_depend_on_the_batch():
     jobs = _jobs()
     alone = [walk_many([j])[0] for j in jobs[::7]]

@@ -65,6 +65,9 @@ class Agent:
     """Shared methods; subclasses define :meth:`q_values` and :attr:`eta_used`."""
 
     name = "agent"
+    reads_state = True
+    """Whether the agent's choices depend on the decision's features (False: a walker need
+    not track its progress along the path for it, :func:`pmirl.navigation.lockstep.walk_many`)."""
 
     def q_values(self, data: AgentData) -> np.ndarray:  # pragma: no cover - interface
         raise NotImplementedError
@@ -90,6 +93,7 @@ class RandomAgent(Agent):
     """Takes an action uniformly at random, ignoring the state (thesis Table 4.2)."""
 
     name = "random"
+    reads_state = False
 
     def q_values(self, data: AgentData) -> np.ndarray:
         f = _features(data)

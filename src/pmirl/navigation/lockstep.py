@@ -20,6 +20,11 @@ Walks whose ``seed`` is the *same* :class:`numpy.random.Generator` consume it on
 another, as they would in a loop (a synthetic subject's trials,
 :func:`pmirl.navigation.simulate.simulate_study`): such a walk starts when the previous one
 with that generator has finished.
+
+Walkers whose agent does not read the state (``reads_state = False``: the random agent, which
+rarely reaches the end and walks the longest) walk in a batch of their own that does not track
+their progress along the path (half of a walk step's cost otherwise); their choices, and so
+their walks, are the same.
 """
 
 from __future__ import annotations
@@ -253,10 +258,21 @@ class _Rows:
     job, generator, positions and actions so far (None: a finished row awaiting
     :meth:`WalkBatch.keep`)."""
 
-    def __init__(self, jobs: Sequence[WalkJob], config: NavigationConfig) -> None:
+    def __init__(
+        self,
+        jobs: Sequence[WalkJob],
+        config: NavigationConfig,
+        members: Sequence[int] | None = None,
+        track: bool = True,
+    ) -> None:
+        """``members``: the jobs this batch walks (None: all); ``track``: track their
+        progress along the path (:class:`WalkFeatures`)."""
         self.jobs, self.config = jobs, config
-        self.trackers = [WalkFeatures(j.scene, config, j.step_length) for j in jobs]
-        self.batch = WalkBatch(config, self.trackers)
+        members = range(len(jobs)) if members is None else members
+        self.trackers = {
+            i: WalkFeatures(jobs[i].scene, config, jobs[i].step_length, track) for i in members
+        }
+        self.batch = WalkBatch(config, list(self.trackers.values()))
         self.walks: list[dict | None] = []
         self._groups: list | None = None
 
@@ -364,7 +380,19 @@ def walk_many(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -
     if not jobs:
         return []
     queues = _queues(jobs)
-    rows = _Rows(jobs, config)
+    # walkers whose agents do not read the features (the random one, which walks the longest)
+    # go in a batch that does not track the progress along the path: the same walks
+    blind = [all(not getattr(jobs[i].agent, "reads_state", True) for i in q) for q in queues]
+    for track in (True, False):
+        part = [q for q, b in zip(queues, blind, strict=True) if b is not track]
+        if part:
+            _walk_queues(jobs, part, config, track, results)
+    return results  # type: ignore[return-value]
+
+
+def _walk_queues(jobs, queues: list, config: NavigationConfig, track: bool, results: list):
+    """Walk the jobs of ``queues`` as the rows of one batch, into ``results`` (by job)."""
+    rows = _Rows(jobs, config, [i for q in queues for i in q], track)
     rows.start([None] * len(queues), list(range(len(queues))), [q[0] for q in queues])
     finished = 0
     while finished < len(rows.walks):
@@ -395,7 +423,6 @@ def walk_many(jobs: Sequence[WalkJob], config: NavigationConfig | None = None) -
         if finished and finished * 8 >= len(rows.walks):
             rows.keep()
             finished = 0
-    return results  # type: ignore[return-value]
 
 
 def _finished(rows: _Rows, row: int, walk: dict, reached_end: bool) -> Trial:

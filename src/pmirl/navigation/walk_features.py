@@ -131,9 +131,13 @@ class WalkFeatures:
         config: the navigation settings (the fit's; ``heading="displacement"``).
         step_length: metres per step of the walk (used for the action outcomes when
             ``config.step_length`` is ``"median"`` or ``"observed"``).
+        track: track the progress along the path (False: it stays 0, and the path object
+            with it; for an agent whose choices do not read the features).
     """
 
-    def __init__(self, scene: Scene, config: NavigationConfig, step_length: float) -> None:
+    def __init__(
+        self, scene: Scene, config: NavigationConfig, step_length: float, track: bool = True
+    ) -> None:
         check_walk_config(config)
         self.scene = scene
         self.config = config
@@ -144,7 +148,7 @@ class WalkFeatures:
         )
         self._positions: list[np.ndarray] = []
         self.progress = 0.0
-        self._tracking = config.path_object in ("next_waypoint", "lookahead")
+        self._tracking = track and config.path_object in ("next_waypoint", "lookahead")
         self._grid = None
         self._arc = path_arc_length(scene.path)
         self._module_of: np.ndarray | None = None  # the columns' modules (the same every step)
