@@ -27,6 +27,25 @@ def test_per_subject_sums_match_the_objective(small_population):
     np.testing.assert_allclose(total, ll.sum(), rtol=1e-10)
 
 
+def test_subjects_of_other_sizes_are_padded_in_buckets(small_population):
+    """Each subject is padded to its own size and stacked with the subjects of that size; the
+    total is still the sum of every subject's eq. 2.5."""
+    from pmirl.population.data import population_data
+
+    data, model, thetas = small_population
+    subject = data.demos.groups["subject"]
+    keep = (subject != "2") | (np.cumsum(subject == "2") <= 20)  # subject 2: 20 decisions
+    small = population_data(data.demos.subset(np.flatnonzero(keep)))
+    spec, stacked = subject_objectives(model, small)
+    assert [np.asarray(b).tolist() for b in stacked.subjects] == [[1], [0, 2]]
+    total = float(total_log_likelihood(spec, jnp.asarray(thetas), stacked))
+    expected = sum(
+        Objective(model, small.demos.subset(small.subject_index == s)).log_likelihood(thetas[s])
+        for s in range(small.n_subjects)
+    )
+    np.testing.assert_allclose(total, expected, rtol=1e-10)
+
+
 def test_weights_hold_decisions_out(small_population):
     data, model, thetas = small_population
     w = data.without_trials([1])

@@ -1,9 +1,9 @@
 """Log likelihood of per-subject parameters: total (for NUTS), per decision and per trial.
 
 :func:`subject_objectives` / :func:`total_log_likelihood` give the density NUTS samples: one
-:class:`pmirl.objective.Objective` per subject, padded to one shape, their data stacked and
-:func:`pmirl.objective.pure_objective` (the package's fast, specialised eq. 2.5) vmapped over
-subjects. The pointwise functions below serve the per-trial log likelihood of model comparison.
+:class:`pmirl.objective.Objective` per subject, padded to its own size, the data of the
+subjects of one size stacked and :func:`pmirl.objective.pure_objective` (the package's fast,
+specialised eq. 2.5) vmapped over them. The pointwise functions below serve the per-trial log likelihood of model comparison.
 
 Built from the objective's public pieces, not a second implementation: each subject's ``theta``
 is unpacked by :meth:`pmirl.model.ModularModel.unpack` (and
@@ -28,15 +28,21 @@ from pmirl.population.data import PopulationData
 
 
 class SubjectObjectives(NamedTuple):
-    """Per-subject objective data stacked on a leading subject axis (jit arguments).
+    """Per-subject objective data, stacked on a leading subject axis in buckets of subjects of
+    one padded size (jit arguments).
 
-    ``distance`` is the objective's data layout: ``[S, C, K, A, B]`` for the sum rule, the tuple
-    ``(distance [S, N, A, K], present [S, N, K], module_of [S, K], actions [S, N])`` for the
-    other combination rules (:func:`pmirl.arbitration.padded_rule_data`).
+    Each bucket's ``distance`` is the objective's data layout: ``[S_b, C, K, A, B]`` for the
+    sum rule, the tuple ``(distance [S_b, N, A, K], present [S_b, N, K], module_of [S_b, K],
+    actions [S_b, N])`` for the other combination rules
+    (:func:`pmirl.arbitration.padded_rule_data`); ``subjects`` holds the bucket's subjects
+    (indices into the rows of ``thetas``). Padding every subject to the largest one's size
+    cost the 22-subject study's NUTS 1.5 times the work (one subject of 1,016 decisions, the
+    others 491 to 739).
     """
 
-    distance: object
-    weights: jnp.ndarray  # [S, C, B] ([S, N] for a combination rule)
+    distance: tuple
+    weights: tuple  # per bucket [S_b, C, B] ([S_b, N] for a combination rule)
+    subjects: tuple  # per bucket [S_b] int
 
 
 def subject_objectives(
@@ -45,7 +51,9 @@ def subject_objectives(
     weights: np.ndarray | None = None,
     dtype: str = "float64",
 ) -> tuple[object, SubjectObjectives]:
-    """The shared static spec and the stacked data of one :class:`Objective` per subject.
+    """The shared static spec and the stacked data of one :class:`Objective` per subject,
+    each padded to :func:`pmirl.objective.padded_size` of its own decisions and stacked with
+    the subjects of that size.
 
     Args:
         model: the modular model.
@@ -60,13 +68,13 @@ def subject_objectives(
     """
     w = np.ones(len(data)) if weights is None else np.asarray(weights, dtype=np.float64)
     masks = [data.subject_index == s for s in range(data.n_subjects)]
-    size = padded_size(max(int(m.sum()) for m in masks))
+    sizes = [padded_size(int(m.sum())) for m in masks]
     objectives = []
     for s, mask in enumerate(masks):
         if not w[mask].sum() > 0:
             raise ValueError(f"subject {data.subjects[s]} has no decision left to fit")
         objectives.append(
-            Objective(model, data.demos.subset(mask), weights=w[mask], pad_to=size, dtype=dtype)
+            Objective(model, data.demos.subset(mask), weights=w[mask], pad_to=sizes[s], dtype=dtype)
         )
     spec = objectives[0].spec
     if any(o.spec != spec for o in objectives):
@@ -75,16 +83,19 @@ def subject_objectives(
     def stack(*parts):
         return jnp.stack(parts)
 
-    layouts = jax.tree_util.tree_map(stack, *[o.data[0] for o in objectives])
-    return spec, SubjectObjectives(layouts, jnp.stack([o.data[1] for o in objectives]))
+    buckets = [[s for s in range(len(sizes)) if sizes[s] == size] for size in sorted(set(sizes))]
+    return spec, SubjectObjectives(
+        tuple(jax.tree_util.tree_map(stack, *[objectives[s].data[0] for s in b]) for b in buckets),
+        tuple(jnp.stack([objectives[s].data[1] for s in b]) for b in buckets),
+        tuple(jnp.asarray(b, dtype=jnp.int32) for b in buckets),
+    )
 
 
 def total_log_likelihood(spec, thetas, stacked: SubjectObjectives):
     """Sum over subjects of the weighted eq. 2.5 log likelihood of ``thetas [S, D]``."""
-    per_subject = jax.vmap(lambda th, d, w: pure_objective(spec, th, d, w, 0.0)[0])(
-        thetas, stacked.distance, stacked.weights
-    )
-    return jnp.sum(per_subject)
+    one = jax.vmap(lambda th, d, w: pure_objective(spec, th, d, w, 0.0)[0])
+    parts = zip(stacked.distance, stacked.weights, stacked.subjects, strict=True)
+    return sum(jnp.sum(one(thetas[index], d, w)) for d, w, index in parts)
 
 
 class Arrays(NamedTuple):
