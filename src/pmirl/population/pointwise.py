@@ -3,7 +3,8 @@
 :func:`subject_objectives` / :func:`total_log_likelihood` give the density NUTS samples: one
 :class:`pmirl.objective.Objective` per subject, padded to its own size, the data of the
 subjects of one size stacked and :func:`pmirl.objective.pure_objective` (the package's fast,
-specialised eq. 2.5) vmapped over them. The pointwise functions below serve the per-trial log likelihood of model comparison.
+specialised eq. 2.5) vmapped over them. The pointwise functions below serve the per-trial
+log likelihood of model comparison.
 
 Built from the objective's public pieces, not a second implementation: each subject's ``theta``
 is unpacked by :meth:`pmirl.model.ModularModel.unpack` (and
