@@ -27,11 +27,36 @@ def test_per_subject_sums_match_the_objective(small_population):
     np.testing.assert_allclose(total, ll.sum(), rtol=1e-10)
 
 
-def test_subjects_of_other_sizes_are_padded_in_buckets(small_population):
-    """Each subject is padded to its own size and stacked with the subjects of that size; the
-    total is still the sum of every subject's eq. 2.5."""
+def test_size_buckets_merge_while_the_padding_is_cheap():
+    from pmirl.population.pointwise import size_buckets
+
+    assert size_buckets([320, 320, 384], overhead=2048) == [(384, [0, 1, 2])]
+    study = [640, 512, 768, 1024, 640, 768, 512]
+    assert size_buckets(study, overhead=2048) == [(1024, list(range(7)))]
+    assert size_buckets(study, overhead=300) == [
+        (640, [0, 1, 4, 6]),
+        (768, [2, 5]),
+        (1024, [3]),
+    ]
+    assert size_buckets(study, overhead=0) == [
+        (512, [1, 6]),
+        (640, [0, 4]),
+        (768, [2, 5]),
+        (1024, [3]),
+    ]
+    assert size_buckets([100], overhead=0) == [(100, [0])]
+    # the 22-subject study's task 4: one subject of 1,016 decisions keeps a bucket of its own
+    task4 = [512] * 2 + [640] * 11 + [768] * 8 + [1024]
+    assert [(z, len(b)) for z, b in size_buckets(task4, overhead=2048)] == [(768, 21), (1024, 1)]
+
+
+def test_subjects_of_other_sizes_are_padded_in_buckets(small_population, monkeypatch):
+    """Each subject is padded to its own size and stacked with the subjects of that size
+    (here every size its own bucket); the total is still the sum of every subject's eq. 2.5."""
+    from pmirl.population import pointwise
     from pmirl.population.data import population_data
 
+    monkeypatch.setattr(pointwise, "BUCKET_OVERHEAD", 0)
     data, model, thetas = small_population
     subject = data.demos.groups["subject"]
     keep = (subject != "2") | (np.cumsum(subject == "2") <= 20)  # subject 2: 20 decisions

@@ -208,6 +208,23 @@ def add_walks(entry: dict, walked: tuple[Trial | None, Trial]) -> dict:
     return entry
 
 
+def _call(job):
+    return job()
+
+
+def trial_entries(trials: list[Trial], covering: list, root: str, advance=None) -> list[dict]:
+    """:func:`trial_entry` of every trial (without walks), sources relative to ``root`` (the
+    data folder); ``advance()`` after each."""
+    entries = []
+    for trial, fitted in zip(trials, covering, strict=True):
+        entry = trial_entry(trial, fitted)
+        entry["source"] = entry["source"].replace(f"{root}/", "")  # shorter: in the data
+        entries.append(entry)
+        if advance is not None:
+            advance()
+    return entries
+
+
 def all_walks(trials: list[Trial], covering: list, seeds, advance=None) -> list:
     """:func:`pmirl.browser.walks.trial_walks` of every trial, :data:`WALK_BATCH` at a time;
     ``advance(n)`` after each batch."""
@@ -290,19 +307,14 @@ def collect(
         advance.set_total(len(trials) * (2 if walks else 1))
     seeds = spawn_seeds(seed, len(trials))
     covering = [next((f for f in fits if f.covers(trial)), None) for trial in trials]
-    other = [r.label for r in results if r not in same]
     notes = list(skipped) + [
-        f"{label}: computed on other data; shown in the study views only" for label in other
+        f"{r.label}: computed on other data; shown in the study views only"
+        for r in results
+        if r not in same
     ]
 
     def views() -> tuple:
-        entries = []
-        for trial, fitted in zip(trials, covering, strict=True):
-            entry = trial_entry(trial, fitted)
-            entry["source"] = entry["source"].replace(f"{root}/", "")  # shorter: in the data
-            entries.append(entry)
-            if advance is not None:
-                advance()
+        entries = trial_entries(trials, covering, root, advance)
         parameters = parameter_rows(results, fits, trials, intervals, notes)
         return entries, parameters, figure_entries(folder)
 
@@ -310,9 +322,7 @@ def collect(
         return all_walks(trials, covering, seeds, advance) if walks else None
 
     # the walks (large NumPy steps, mostly without Python's lock) beside the rest
-    walked, (entries, parameters, (figures, figure_notes)) = thread_map(
-        lambda job: job(), [walk, views]
-    )
+    walked, (entries, parameters, (figures, figure_notes)) = thread_map(_call, [walk, views])
     for entry, pair in zip(entries, walked or (), strict=False):
         add_walks(entry, pair)
     first = fits[0].config if fits else NavigationConfig()

@@ -46,6 +46,31 @@ class SubjectObjectives(NamedTuple):
     subjects: tuple  # per bucket [S_b] int
 
 
+BUCKET_OVERHEAD = 2048
+"""Padded decisions a bucket of its own must save to be worth its own vmapped call: on this
+machine a call cost ~0.19 ms against ~0.15 us a decision (the 2-chain float32 gradient, 3
+and 22 subjects, 2026-12-16; per-size buckets made the built-in demo's 3-subject gradient
+1.8 times slower)."""
+
+
+def size_buckets(sizes: list[int], overhead: int | None = None) -> list[tuple[int, list]]:
+    """The subjects (indices of ``sizes``, their own padded sizes) grouped by the size they
+    are padded to: one group per size, then neighbouring groups merged (the smaller padded
+    to the larger) while a merge adds less than ``overhead`` (default
+    :data:`BUCKET_OVERHEAD`) padded decisions."""
+    overhead = BUCKET_OVERHEAD if overhead is None else overhead
+    groups = [(size, [s for s, z in enumerate(sizes) if z == size]) for size in sorted(set(sizes))]
+    while len(groups) > 1:
+        costs = [
+            len(groups[i][1]) * (groups[i + 1][0] - groups[i][0]) for i in range(len(groups) - 1)
+        ]
+        i = int(np.argmin(costs))
+        if costs[i] >= overhead:
+            break
+        groups[i : i + 2] = [(groups[i + 1][0], sorted(groups[i][1] + groups[i + 1][1]))]
+    return groups
+
+
 def subject_objectives(
     model: ModularModel,
     data: PopulationData,
@@ -69,7 +94,11 @@ def subject_objectives(
     """
     w = np.ones(len(data)) if weights is None else np.asarray(weights, dtype=np.float64)
     masks = [data.subject_index == s for s in range(data.n_subjects)]
-    sizes = [padded_size(int(m.sum())) for m in masks]
+    own = [padded_size(int(m.sum())) for m in masks]
+    sizes = [0] * len(own)
+    for size, members in size_buckets(own):
+        for s in members:
+            sizes[s] = size
     objectives = []
     for s, mask in enumerate(masks):
         if not w[mask].sum() > 0:
@@ -84,7 +113,7 @@ def subject_objectives(
     def stack(*parts):
         return jnp.stack(parts)
 
-    buckets = [[s for s in range(len(sizes)) if sizes[s] == size] for size in sorted(set(sizes))]
+    buckets = [b for _, b in size_buckets(sizes)]
     return spec, SubjectObjectives(
         tuple(jax.tree_util.tree_map(stack, *[objectives[s].data[0] for s in b]) for b in buckets),
         tuple(jnp.stack([objectives[s].data[1] for s in b]) for b in buckets),
