@@ -258,3 +258,29 @@ def test_auto_detection(tmp_path):
         read_trials(tmp_path / "other")
     with pytest.raises(ValueError, match="unknown format 'xml'"):
         read_trials(tmp_path / "other", format="xml")
+
+
+def test_cells_become_numbers_as_python_float_reads_them():
+    """The column parser is Python's ``float`` cell by cell (correctly rounded), with missing
+    cells, booleans and digit separators as NaN; the fast path (all usable cells numbers)
+    and the cell-by-cell path (some are not) agree."""
+    from pmirl.data.table import _to_float
+
+    def expected(cells, missing):
+        out = []
+        for cell, absent in zip(cells, missing, strict=True):
+            ok = not absent and not isinstance(cell, bool) and "_" not in str(cell)
+            try:
+                out.append(float(cell) if ok else np.nan)
+            except (TypeError, ValueError):
+                out.append(np.nan)
+        return np.array(out)
+
+    numbers = ["1.5", "2", "", "1_000", True, "3e-3", "0.1000000000000000055511151231257827"]
+    numbers += [" 7 ", "nan", "-inf", "1e400", None]
+    for cells in (numbers, [*numbers, "x", "0x10"]):
+        values = pd.Series(cells, dtype=object)
+        missing = values.isna().to_numpy() | (values.astype(str).str.strip() == "").to_numpy()
+        got = _to_float(values, missing)
+        np.testing.assert_array_equal(got, expected(cells, missing))
+    assert np.isnan(got[-2:]).all() and got[0] == 1.5

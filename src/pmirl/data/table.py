@@ -144,14 +144,15 @@ def _csv_rows(reader, path: Path) -> tuple[list[str], list[list[str]], list[int]
         raise ValueError(f"{path}:{reader.line_num}: column(s) {repeated} repeated in the header")
     rows, lines = [], []
     for cells in reader:
-        if not any(cell.strip() for cell in cells):
+        stripped = [cell.strip() for cell in cells]
+        if not any(stripped):
             continue  # blank line
         if len(cells) != len(header):
             raise ValueError(
                 f"{path}:{reader.line_num}: expected {len(header)} comma-separated fields "
                 f"(as the header), got {len(cells)}"
             )
-        rows.append([cell.strip() for cell in cells])
+        rows.append(stripped)
         lines.append(reader.line_num)
     return header, rows, lines
 
@@ -168,11 +169,18 @@ def _to_float(values: pd.Series, missing: np.ndarray) -> np.ndarray:
     if values.dtype != object:
         return pd.to_numeric(values.where(~missing), errors="coerce").to_numpy(dtype=np.float64)
     out = np.full(values.shape[0], np.nan)
-    for i, (value, absent) in enumerate(zip(values.to_numpy(), missing, strict=True)):
-        if absent or isinstance(value, bool) or "_" in str(value):
-            continue
+    cells = values.to_numpy()
+    text = values.astype(str)
+    usable = ~missing & ~values.map(lambda v: isinstance(v, bool)).to_numpy()
+    usable &= ~text.str.contains("_", regex=False).to_numpy()
+    try:  # every usable cell a number: one C loop of float() (an object array's cast)
+        out[usable] = cells[usable].astype(np.float64)
+        return out
+    except (TypeError, ValueError):
+        pass
+    for i in np.flatnonzero(usable):
         try:
-            out[i] = float(value)
+            out[i] = float(cells[i])
         except (TypeError, ValueError):
             pass
     return out
