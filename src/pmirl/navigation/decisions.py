@@ -723,11 +723,11 @@ def concatenate_decisions(parts: list[NavigationDecisions]) -> NavigationDecisio
 
 
 def content_key(trial: Trial) -> bytes:
-    """A digest of everything of ``trial`` (identity, samples, scene, source, meta): the
-    same for the same trial read again."""
+    """A digest of everything of ``trial`` that its decisions are made of (identity, samples,
+    scene, source; not ``meta``, which they do not read): the same for the same trial read
+    again."""
     digest = hashlib.blake2b(digest_size=16)
     digest.update(repr((trial.subject, trial.trial, trial.task, trial.source)).encode())
-    digest.update(repr(sorted(trial.meta.items(), key=lambda kv: str(kv[0]))).encode())
     for name in _TRIAL_ARRAYS:
         value = getattr(trial, name)
         if value is None:
