@@ -2,21 +2,9 @@
 
 import numpy as np
 
-from pmirl.data.trial import Trial
+from pmirl.data.trial import ARRAY_FIELDS, Trial
 
-FIELDS = (
-    "t",
-    "position",
-    "heading_deg",
-    "targets",
-    "target_removed_at",
-    "obstacles",
-    "obstacle_removed_at",
-    "path",
-    "end",
-    "target_radius",
-    "obstacle_radius",
-)
+FIELDS = ARRAY_FIELDS
 
 
 def assert_same_trials(got: list[Trial], expected: list[Trial]) -> None:

@@ -479,3 +479,18 @@ def test_decision_memo_is_bounded_and_forgets_collected_trials():
     memo.decisions([make_trial(walk([0.0] * 8), number=9)], config)  # purges the collected one
     assert len(memo._entries) == 3 and memo._held == 24
     assert all(memo._get(t, config) is not None for t in trials)
+
+
+def test_the_memo_key_reads_every_field_the_decisions_can():
+    """A trial's content key covers all its fields but ``meta`` (which the decisions do not
+    read): a field added to Trial must be added to ARRAY_FIELDS (or to the identity)."""
+    from pmirl.data.trial import ARRAY_FIELDS
+    from pmirl.navigation.decisions import content_key
+
+    named = {"subject", "trial", "task", "source", "meta"}
+    assert {f.name for f in dataclasses.fields(Trial)} == named | set(ARRAY_FIELDS)
+    a = make_trial(walk([0.0] * 6), targets=[(1, 1)], number=1)
+    assert content_key(a) == content_key(dataclasses.replace(a, meta={"x": 1}))
+    moved = a.position.copy()
+    moved[-1, 0] += 1e-12
+    assert content_key(a) != content_key(dataclasses.replace(a, position=moved))

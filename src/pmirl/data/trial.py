@@ -13,6 +13,20 @@ import numpy as np
 
 OBJECT_KINDS = ("target", "obstacle", "path")
 DEFAULT_CUTOFFS = (5, 15)
+ARRAY_FIELDS = (
+    "t",
+    "position",
+    "heading_deg",
+    "targets",
+    "target_removed_at",
+    "obstacles",
+    "obstacle_removed_at",
+    "path",
+    "end",
+    "target_radius",
+    "obstacle_radius",
+)
+"""The fields of :class:`Trial` that hold arrays (or None): its samples and its scene."""
 """Samples dropped at the start and at the end of each trial, ``(drop_first, drop_last)``, by
 every reader unless told otherwise: the thesis's 5 and 15 (Section 4.2), where the subject sets
 off and slows down at the end point. An analysis setting, the same for every file format

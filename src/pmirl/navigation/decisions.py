@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import minimum_filter1d
 
-from pmirl.data.trial import Trial
+from pmirl.data.trial import ARRAY_FIELDS, Trial
 from pmirl.features import Demonstrations, Features, concatenate
 from pmirl.navigation.actions import ActionSet, heading_of, wrap_deg
 
@@ -728,7 +728,7 @@ def content_key(trial: Trial) -> bytes:
     again."""
     digest = hashlib.blake2b(digest_size=16)
     digest.update(repr((trial.subject, trial.trial, trial.task, trial.source)).encode())
-    for name in _TRIAL_ARRAYS:
+    for name in ARRAY_FIELDS:
         value = getattr(trial, name)
         if value is None:
             digest.update(b"none")
@@ -737,21 +737,6 @@ def content_key(trial: Trial) -> bytes:
         digest.update(f"{name}{value.dtype.str}{value.shape}".encode())
         digest.update(value.tobytes())
     return digest.digest()
-
-
-_TRIAL_ARRAYS = (
-    "t",
-    "position",
-    "heading_deg",
-    "targets",
-    "target_removed_at",
-    "obstacles",
-    "obstacle_removed_at",
-    "path",
-    "end",
-    "target_radius",
-    "obstacle_radius",
-)
 
 
 class _Memo:
