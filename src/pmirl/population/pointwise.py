@@ -94,11 +94,8 @@ def subject_objectives(
     """
     w = np.ones(len(data)) if weights is None else np.asarray(weights, dtype=np.float64)
     masks = [data.subject_index == s for s in range(data.n_subjects)]
-    own = [padded_size(int(m.sum())) for m in masks]
-    sizes = [0] * len(own)
-    for size, members in size_buckets(own):
-        for s in members:
-            sizes[s] = size
+    groups = size_buckets([padded_size(int(m.sum())) for m in masks])
+    sizes = {s: size for size, members in groups for s in members}
     objectives = []
     for s, mask in enumerate(masks):
         if not w[mask].sum() > 0:
@@ -113,7 +110,7 @@ def subject_objectives(
     def stack(*parts):
         return jnp.stack(parts)
 
-    buckets = [b for _, b in size_buckets(sizes)]
+    buckets = [members for _, members in groups]
     return spec, SubjectObjectives(
         tuple(jax.tree_util.tree_map(stack, *[objectives[s].data[0] for s in b]) for b in buckets),
         tuple(jnp.stack([objectives[s].data[1] for s in b]) for b in buckets),
