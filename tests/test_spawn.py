@@ -93,3 +93,12 @@ def test_a_failing_progress_callback_is_raised_by_result_not_lost():
     future = spawned(unit_share, divmod, [(17, 5), (9, 2)], 1, False, progress=broken)
     with pytest.raises(RuntimeError, match="the bar is closed"):
         future.result(timeout=60)
+
+
+def test_stop_ends_the_process():
+    future = spawned(time.sleep, 600)
+    time.sleep(0.5)
+    future.stop()
+    with pytest.raises(SpawnError, match="exited with -9"):
+        future.result(timeout=60)
+    future.stop()  # ended already: nothing to do

@@ -32,8 +32,23 @@ class SpawnError(ChildProcessError):
     """The process ended without a result (it crashed or could not start)."""
 
 
-def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) -> Future:
-    """``fn(*args)`` started in a new process; its :class:`~concurrent.futures.Future`.
+class ProcessFuture(Future):
+    """The :class:`~concurrent.futures.Future` of a call in a process of its own."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._process: subprocess.Popen | None = None
+
+    def stop(self) -> None:
+        """End the process now, if it is still running (its result is then a
+        :class:`SpawnError`): for a caller that no longer needs it (its other work failed)."""
+        if self._process is not None and self._process.poll() is None:
+            self._process.kill()
+
+
+def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) -> ProcessFuture:
+    """``fn(*args)`` started in a new process; its :class:`ProcessFuture` (``stop()`` ends
+    the process).
 
     ``fn`` must be importable (a module-level function) and its arguments picklable. The
     future's ``result()`` returns what ``fn`` returned or raises what it raised, or
@@ -43,7 +58,7 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
     the process has ended).
     """
     payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
-    future: Future = Future()
+    future = ProcessFuture()
     try:
         process = subprocess.Popen(
             [sys.executable, "-c", _BOOT, str(Path(__file__).resolve().parent.parent)],
@@ -53,6 +68,7 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
     except OSError as error:
         future.set_exception(SpawnError(f"could not start {sys.executable}: {error}"))
         return future
+    future._process = process
 
     def wait() -> None:
         try:

@@ -230,3 +230,30 @@ def test_hierarchical_fit_in_a_process_of_its_own_is_the_same(tmp_path, monkeypa
     for name in ("truth.csv", "subjects.csv", "population.csv"):
         two, one = (tmp_path / t / "hierarchical" / name for t in ("2", "1"))
         assert two.read_text() == one.read_text()
+
+
+def test_a_failing_lane_stops_the_hierarchical_process(tmp_path, monkeypatch):
+    """When lane 1 or 2 raises, the demo fails and its hierarchical process is ended, not
+    left running."""
+    pytest.importorskip("numpyro")
+    from concurrent.futures import Future
+
+    from pmirl.experiments import demo
+
+    class Spawned(Future):
+        stopped = 0
+
+        def stop(self):
+            Spawned.stopped += 1
+
+    monkeypatch.setattr(demo, "spawned", lambda *args, **kwargs: Spawned())
+
+    def broken(self):
+        raise RuntimeError("lane 1 broke")
+
+    monkeypatch.setattr(demo._Lanes, "fitted", broken)
+    monkeypatch.setenv("PMIRL_THREADS", "2")
+    config = Config(n_subjects=1, n_trials=1, tasks=(4,), n_folds=0, other_figures=False)
+    with pytest.raises(RuntimeError, match="lane 1 broke"):
+        run(config, tmp_path, progress=False)
+    assert Spawned.stopped == 1

@@ -543,7 +543,8 @@ class _Lanes:
 
     def spawned_hierarchical(self):
         """Lane 3 in a process of its own (:func:`pmirl._spawn.spawned`); a callable that
-        waits for it and returns what :meth:`hierarchical` does."""
+        waits for it and returns what :meth:`hierarchical` does (its ``stop()`` ends the
+        process)."""
         self.advance(0, description="hierarchical Bayesian fit")
         tick = time.perf_counter()
         future = spawned(demo_posterior, *self._posterior_args())
@@ -558,6 +559,7 @@ class _Lanes:
                 return self.hierarchical()
             return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
+        wait.stop = future.stop
         return wait
 
     def run(self) -> tuple:
@@ -572,7 +574,12 @@ class _Lanes:
         threads = None if self.settings["method"] == "lbfgs" else 1
         fits = skip_reason(self.truth, self.settings["quick"]) is None
         wait = self.spawned_hierarchical() if fits and default_threads() > 1 else None
-        first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
+        try:
+            first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
+        except BaseException:
+            if wait is not None:  # the demo fails: its hierarchical process is not needed
+                wait.stop()
+            raise
         third = self.hierarchical() if wait is None else wait()
         figures = {**first[1], **second[0]}
         return first[0], figures, third[0], {**first[2], **second[1], **third[1]}
