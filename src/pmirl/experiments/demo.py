@@ -629,7 +629,9 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
         report, per-task counts), ``reference`` (truth or thesis) per task, ``fits``,
         ``recovery`` (rows and summary), ``evaluation`` (per task
         :func:`pmirl.navigation.evaluate.evaluate_decisions` results and the Markdown table),
-        ``figures``, ``timings_s``, ``wall_time_s`` and ``files``.
+        ``figures``, ``timings_s`` (per step; ``study_page`` is the page's, written last,
+        so the page itself shows the timings without it), ``wall_time_s`` (all of it, the
+        page included) and ``files``.
     """
     config = config or Config()
     settings = config.resolved()
@@ -680,7 +682,13 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
         result["files"] = {k: str(v) for k, v in files.items()}
         write_json(files["json"], result)
         advance(0, description="writing the study browser (report.html)")
+        tick = time.perf_counter()
         _browser(out, data_dir, settings["seed"])
+        # the page read the results before its own time was known: add it to them now
+        timings["study_page"] = time.perf_counter() - tick
+        timings["total"] = result["wall_time_s"] = time.perf_counter() - start
+        files["report"].write_text(report_markdown(result, fits, out))
+        write_json(files["json"], result)
         advance()
     return ExperimentResult("demo", to_jsonable(result), files)
 
