@@ -156,10 +156,18 @@ def distance_to_segments(points, segments: tuple[np.ndarray, ...]) -> np.ndarray
     if len(segments) == 1:
         return np.linalg.norm(points - segments[0][0], axis=1)
     _, a, ab, length2 = segments
-    rel = points[:, None, :] - a[None]
-    u = np.where(length2 > 0, (rel * ab).sum(axis=2) / np.where(length2 > 0, length2, 1.0), 0.0)
-    closest = a[None] + np.clip(u, 0.0, 1.0)[..., None] * ab[None]
-    return np.linalg.norm(points[:, None, :] - closest, axis=2).min(axis=1)
+    return segment_distances(points, a, ab, length2).min(axis=1)
+
+
+def segment_distances(points: np.ndarray, a, ab, length2) -> np.ndarray:
+    """``[n, S]`` the distance from each point ``[n, 2]`` to each segment of starts ``a``,
+    vectors ``ab`` (``[S, 2]``, or ``[n, S, 2]``: each point its own segments) and squared
+    lengths ``length2`` (``[S]`` or ``[n, S]``); the same numbers either way."""
+    rel = points[:, None, :] - a
+    positive = length2 > 0
+    u = np.where(positive, (rel * ab).sum(axis=2) / np.where(positive, length2, 1.0), 0.0)
+    closest = a + np.clip(u, 0.0, 1.0)[..., None] * ab
+    return np.linalg.norm(points[:, None, :] - closest, axis=2)
 
 
 def scene_from_trial(trial: Trial, present_only: bool = True) -> Scene:

@@ -27,6 +27,7 @@ import numpy as np
 from pmirl.navigation.actions import heading_of, heading_vector
 from pmirl.navigation.decisions import NavigationConfig, _progress_step
 from pmirl.navigation.env import NavigationEnv
+from pmirl.navigation.scenes import segment_distances
 from pmirl.navigation.walk_features import WalkFeatures, batch_decisions
 
 _CHOICE_ATOL = float(np.sqrt(np.finfo(np.float64).eps))
@@ -291,12 +292,7 @@ class WalkBatch:
     def _path_distance(self, point: np.ndarray) -> np.ndarray:
         """Distance from each row's point to its path polyline
         (:func:`pmirl.navigation.scenes.distance_to_segments`)."""
-        a, ab, length2 = self.segment_start, self.segment_vector, self.segment_length2
-        rel = point[:, None, :] - a
-        positive = length2 > 0
-        u = np.where(positive, (rel * ab).sum(axis=2) / np.where(positive, length2, 1.0), 0.0)
-        closest = a + np.clip(u, 0.0, 1.0)[..., None] * ab
-        d = np.linalg.norm(point[:, None, :] - closest, axis=2)
+        d = segment_distances(point, self.segment_start, self.segment_vector, self.segment_length2)
         return np.where(self.segment_exists, d, np.inf).min(axis=1)
 
 
