@@ -158,11 +158,9 @@ def _walk_points(walk: Trial) -> list:
     return _r(walk.position, 3)
 
 
-def trial_entry(
-    trial: Trial, fitted: Fitted | None, walked: tuple[Trial | None, Trial] | None = None
-) -> dict:
-    """Everything the trial browser draws for one trial (module docstring); ``walked``: the
-    agents' walks (:func:`pmirl.browser.walks.trial_walks`), None for none."""
+def trial_entry(trial: Trial, fitted: Fitted | None) -> dict:
+    """Everything the trial browser draws for one trial (module docstring) but the agents'
+    walks (:func:`add_walks`; ``modular`` and ``reflex`` stay None without them)."""
     entry = {
         "id": f"{trial.subject}/{trial.task}/{trial.trial}",
         "subject": trial.subject,
@@ -181,8 +179,6 @@ def trial_entry(
         "modular": None,
         "reflex": None,
     }
-    if walked is not None:
-        add_walks(entry, walked)
     if fitted is None:
         return entry
     pred = trial_predictions(trial, fitted.config, fitted.model, fitted.theta)
