@@ -542,9 +542,9 @@ class _Lanes:
         return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
     def spawned_hierarchical(self):
-        """Lane 3 in a process of its own (:func:`pmirl._spawn.spawned`); a callable that
-        waits for it and returns what :meth:`hierarchical` does (its ``stop()`` ends the
-        process)."""
+        """Lane 3 in a process of its own (:func:`pmirl._spawn.spawned`): ``(future, wait)``,
+        ``wait()`` waiting for it and returning what :meth:`hierarchical` does
+        (``future.stop()`` ends the process)."""
         self.advance(0, description="hierarchical Bayesian fit")
         tick = time.perf_counter()
         future = spawned(demo_posterior, *self._posterior_args())
@@ -559,8 +559,7 @@ class _Lanes:
                 return self.hierarchical()
             return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
-        wait.stop = future.stop
-        return wait
+        return future, wait
 
     def run(self) -> tuple:
         """The lanes: ``(fitted, figures, hierarchical, timings)``.
@@ -573,12 +572,14 @@ class _Lanes:
         """
         threads = None if self.settings["method"] == "lbfgs" else 1
         fits = skip_reason(self.truth, self.settings["quick"]) is None
-        wait = self.spawned_hierarchical() if fits and default_threads() > 1 else None
+        future, wait = (
+            self.spawned_hierarchical() if fits and default_threads() > 1 else (None, None)
+        )
         try:
             first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
         except BaseException:
-            if wait is not None:  # the demo fails: its hierarchical process is not needed
-                wait.stop()
+            if future is not None:  # the demo fails: its hierarchical process is not needed
+                future.stop()
             raise
         third = self.hierarchical() if wait is None else wait()
         figures = {**first[1], **second[0]}
