@@ -68,6 +68,29 @@ def test_quick_demo_runs_end_to_end(quick_demo):
     assert result.name == "demo" and result.files["report"] == out / "report.md"
 
 
+def test_figures_4_4_and_4_5_draw_the_demos_own_fits(quick_demo):
+    """The demo hands Figures 4.4 and 4.5 its fits (their ``run`` takes ``**inputs``): they
+    neither read the data again nor refit (a refit has a wall time of its own)."""
+    out, _ = quick_demo
+    fits = json.loads((out / "demo.json").read_text())["fits"]
+    figure_4_4 = json.loads((out / "figure-4.4" / "figure-4.4.json").read_text())["tasks"]
+    figure_4_5 = json.loads((out / "figure-4.5" / "figure-4.5.json").read_text())["fits"]
+    for task, fit in fits.items():
+        for drawn in (figure_4_4[task]["fit"], figure_4_5[task]["fit"]):
+            assert drawn["parameters"] == fit["fit"]["parameters"]
+            assert drawn["wall_time_s"] == fit["fit"]["wall_time_s"]
+
+
+def test_figure_inputs_follow_the_run_signature():
+    from pmirl.experiments.demo import _accepted
+
+    inputs = {"trials": [1], "fits": {}, "advance": print}
+    assert _accepted(lambda config, out, progress=True, **inputs: None, inputs) == inputs
+    assert _accepted(lambda config, out, progress=True, trials=None: None, inputs) == {
+        "trials": [1]
+    }
+
+
 def test_recovery_rows_use_the_truth(quick_demo):
     out, result = quick_demo
     truth = json.loads((out / "data" / "truth.json").read_text())

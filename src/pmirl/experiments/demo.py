@@ -341,6 +341,16 @@ def data_table(per_task: dict[int, dict]) -> str:
 # ----- other figures --------------------------------------------------------------------------
 
 
+def _accepted(fn, inputs: dict) -> dict:
+    """The ``inputs`` that ``fn`` takes: those it names, or all of them when it takes
+    ``**kwargs`` (Figures 4.4 and 4.5 take their trials, fits and progress so)."""
+    parameters = inspect.signature(fn).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        return dict(inputs)
+    names = {p.name for p in parameters}
+    return {k: v for k, v in inputs.items() if k in names}
+
+
 def _figure(name: str, fields: dict, out: Path, inputs: dict) -> dict:
     """Run the registry's experiment ``name`` with the config ``fields`` it has and the
     ``inputs`` its ``run`` takes; returns its status and files (a failure is reported)."""
@@ -350,8 +360,7 @@ def _figure(name: str, fields: dict, out: Path, inputs: dict) -> dict:
         module = experiment.load()
         known = {f.name for f in dataclasses.fields(module.Config)}
         config = experiment.config(**{k: v for k, v in fields.items() if k in known})
-        takes = inspect.signature(module.run).parameters
-        extra = {k: v for k, v in inputs.items() if k in takes}
+        extra = _accepted(module.run, inputs)
         result = experiment.run(config, out / name, progress=False, **extra)
         return {
             "status": "ok",
