@@ -140,16 +140,84 @@ def test_walks_in_lockstep_equal_each_walk_alone(study):
     config = fitted.config
     covering = [fitted, None] + [fitted] * (len(trials) - 2)
     seeds = list(range(11, 11 + len(trials)))
-    walked = trial_walks(trials, covering, seeds)
+    walked, found = trial_walks(trials, covering, seeds)
+    assert found == 0
     for trial, cover, seed, (modular, reflex) in zip(trials, covering, seeds, walked, strict=True):
         own = config if cover is not None else NavigationConfig()
         alone = agent_walks(trial, ReflexAgent(), own, "greedy", [0])[0]
-        np.testing.assert_array_equal(reflex.position, alone.position)
+        np.testing.assert_array_equal(reflex, alone.position)
         if cover is None:
             assert modular is None
             continue
         agent = ModularAgent(fitted.model, fitted.theta)
         alone = agent_walks(trial, agent, config, "softmax", [seed])[0]
-        np.testing.assert_array_equal(modular.position, alone.position)
-        np.testing.assert_array_equal(modular.heading_deg, alone.heading_deg)
-        np.testing.assert_array_equal(modular.target_removed_at, alone.target_removed_at)
+        np.testing.assert_array_equal(modular, alone.position)
+
+
+class _Walk:
+    def __init__(self, position):
+        self.position = position
+
+
+def test_stored_walks_are_shown_not_walked_again(study, monkeypatch, tmp_path):
+    """A walk stored under the job's key (Figure 4.5's file) is what the page shows; only
+    the others walk, and a walk of other parameters is not taken for one."""
+    from pmirl.browser import walks as page_walks
+    from pmirl.browser.collect import stored_walks
+    from pmirl.browser.walks import trial_walks
+    from pmirl.navigation.agents import ReflexAgent
+    from pmirl.navigation.simulate import agent_walk_jobs
+    from pmirl.navigation.walk_store import keyed_walks, save_walks, walk_key
+
+    trials = study["trials"]
+    fitted = fitted_models(find_results(study["out"])[0])[0]
+    config = fitted.config
+    covering = [fitted] * len(trials)
+    own, _ = trial_walks(trials, covering, list(range(len(trials))))
+    # another run's walks of the same agents (other seeds) through the first trial's scene
+    agent = ModularAgent(fitted.model, fitted.theta)
+    jobs = agent_walk_jobs(trials[0], agent, config, "softmax", [99]) + agent_walk_jobs(
+        trials[0], ReflexAgent(), config, "greedy", [0]
+    )
+    elsewhere = [np.full((5, 2), 1.5), np.full((6, 2), 2.5)]  # marked: not what walking gives
+    stored = {walk_key(j, config): w for j, w in zip(jobs, elsewhere, strict=True)}
+    walked, found = trial_walks(trials, covering, list(range(len(trials))), stored)
+    assert found == 2
+    np.testing.assert_array_equal(walked[0][0], elsewhere[0])
+    np.testing.assert_array_equal(walked[0][1], elsewhere[1])
+    for (modular, reflex), (m, r) in zip(walked[1:], own[1:], strict=True):
+        np.testing.assert_array_equal(modular, m)
+        np.testing.assert_array_equal(reflex, r)
+
+    def no_walking(*args, **kwargs):
+        raise AssertionError("walked although every walk is stored")
+
+    everything = keyed_walks(
+        [j for t in trials for j in agent_walk_jobs(t, ReflexAgent(), config, "greedy", [0])],
+        [_Walk(r) for _, r in own],
+        config,
+    )
+    everything.update(
+        keyed_walks(
+            [j for t in trials for j in agent_walk_jobs(t, agent, config, "softmax", [7])],
+            [_Walk(m) for m, _ in own],
+            config,
+        )
+    )
+    monkeypatch.setattr(page_walks, "walk_many", no_walking)
+    walked, found = trial_walks(trials, covering, [0] * len(trials), everything)
+    assert found == 2 * len(trials)
+    other = ModularAgent(fitted.model, fitted.theta * 1.001)  # other parameters: not found
+    wrong = keyed_walks(
+        agent_walk_jobs(trials[0], other, config, "softmax", [1]), [_Walk(own[0][0])], config
+    )
+    monkeypatch.undo()
+    assert trial_walks(trials[:1], covering[:1], [0], wrong)[1] == 0
+    # in a folder: read with the note, a broken file named
+    folder = tmp_path / "results"
+    (folder / "figure-4.5").mkdir(parents=True)
+    save_walks(folder / "figure-4.5" / "figure-4.5-walks.npz", stored)
+    (folder / "bad-walks.npz").write_bytes(b"junk")
+    found_walks, files, notes = stored_walks(folder)
+    assert files == ["figure-4.5/figure-4.5-walks.npz"] and set(found_walks) == set(stored)
+    assert len(notes) == 1 and notes[0].startswith("bad-walks.npz: stored walks not used")

@@ -81,6 +81,23 @@ def test_figures_4_4_and_4_5_draw_the_demos_own_fits(quick_demo):
             assert drawn["wall_time_s"] == fit["fit"]["wall_time_s"]
 
 
+def test_the_page_reads_the_data_as_the_demo_did_and_shows_figure_4_5s_walks(quick_demo):
+    """The study page reads the simulated data with the demo's cut-offs (none: so every fit
+    gets its intervals) and shows Figure 4.5's stored walks instead of walking again."""
+    from pmirl.browser.collect import collect
+
+    out, result = quick_demo
+    assert result["data"]["cutoffs"] == [0, 0]
+    content = collect(out)
+    assert "cut-offs: first 0 and last 0" in content["read_report"]
+    assert all(row["intervals"] for row in content["parameters"])
+    assert not any("the fit had" in note for note in content["notes"])
+    n = len(content["trials"])
+    assert f"agents' walks: {2 * n} of {2 * n} from figure-4.5/figure-4.5-walks.npz" in " ".join(
+        content["notes"]
+    )
+
+
 def test_figure_inputs_follow_the_run_signature():
     from pmirl.experiments.demo import _accepted
 

@@ -147,3 +147,28 @@ def test_real_data_human_hits_match_the_files(tmp_path):
         r for r in result["summary"] if r["walker"] == "human" and r["measure"] == "targets_hit"
     )
     assert row["mean"] > 5  # task 3: the subjects collect targets
+
+
+def test_the_first_walk_of_the_modular_and_reflex_agents_is_stored(tiny_run, tiny_study):
+    """figure-4.5-walks.npz holds, per human trial, the first modular walk and the Reflex
+    walk under their keys (the study page finds them so); the random walker's are not kept."""
+    from pmirl.data.io import read_trials
+    from pmirl.navigation.agents import ReflexAgent
+    from pmirl.navigation.fit import TaskFit
+    from pmirl.navigation.simulate import agent_walk_jobs, agent_walks
+    from pmirl.navigation.walk_store import load_walks, walk_key
+
+    out, result = tiny_run
+    stored = load_walks(out / "figure-4.5-walks.npz")
+    assert str(result.files["walks"]) == str(out / "figure-4.5-walks.npz")
+    trials, _ = read_trials(tiny_study[0], drop_first=0, drop_last=0)
+    config = Config().navigation
+    fits = json.loads((out / "figure-4.5.json").read_text())["fits"]
+    assert len(stored) == 2 * len(trials)
+    for trial in trials:
+        fit = TaskFit.from_summary(trial.task, fits[str(trial.task)]["fit"])
+        reflex = agent_walks(trial, ReflexAgent(), config, "greedy", [0])[0]
+        job = agent_walk_jobs(trial, ReflexAgent(), config, "greedy", [0])[0]
+        np.testing.assert_array_equal(stored[walk_key(job, config)], reflex.position)
+        modular = agent_walk_jobs(trial, fit.agent(), config, "softmax", [12345])[0]
+        assert walk_key(modular, config) in stored

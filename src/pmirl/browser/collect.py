@@ -5,7 +5,8 @@ the data they were computed from (recorded in the results, or given), and builds
 
 - ``trials``: per trial the scene, the human trajectory, the decisions with the fitted
   model's action probabilities and module Q values (:mod:`pmirl.browser.predict`), and the
-  modular agent's and Reflex's walks from the same start (:mod:`pmirl.browser.walks`);
+  modular agent's and Reflex's walks from the same start (:mod:`pmirl.browser.walks`; walks
+  stored in the folder, Figure 4.5's, are shown instead of walked again);
 - ``parameters``, ``comparison``, ``importance``: the study views (:mod:`pmirl.browser.tables`);
 - ``figures``: the PNGs in the folder, base64-encoded.
 
@@ -32,6 +33,7 @@ from pmirl.data.trial import Trial
 from pmirl.fitting.pool import thread_map
 from pmirl.model import ModularModel
 from pmirl.navigation.decisions import NavigationConfig, decisions
+from pmirl.navigation.walk_store import load_walks
 from pmirl.report import spawn_seeds
 
 FIGURE_BUDGET_BYTES = 6_000_000
@@ -154,8 +156,8 @@ def parameter_rows(
     return rows
 
 
-def _walk_points(walk: Trial) -> list:
-    return _r(walk.position, 3)
+def _walk_points(positions: np.ndarray) -> list:
+    return _r(positions, 3)
 
 
 def trial_entry(trial: Trial, fitted: Fitted | None) -> dict:
@@ -196,8 +198,9 @@ def trial_entry(trial: Trial, fitted: Fitted | None) -> dict:
     return entry
 
 
-def add_walks(entry: dict, walked: tuple[Trial | None, Trial]) -> dict:
-    """Put the agents' walks (:func:`pmirl.browser.walks.trial_walks`) into a trial's entry."""
+def add_walks(entry: dict, walked: tuple[np.ndarray | None, np.ndarray]) -> dict:
+    """Put the agents' walks (positions, :func:`pmirl.browser.walks.trial_walks`) into a
+    trial's entry."""
     entry["reflex"] = _walk_points(walked[1])
     if walked[0] is not None:
         entry["modular"] = _walk_points(walked[0])
@@ -221,16 +224,55 @@ def trial_entries(trials: list[Trial], covering: list, root: str, advance=None) 
     return entries
 
 
-def all_walks(trials: list[Trial], covering: list, seeds, advance=None) -> list:
-    """:func:`pmirl.browser.walks.trial_walks` of every trial, :data:`WALK_BATCH` at a time;
-    ``advance(n)`` after each batch."""
+def stored_walks(folder: Path) -> tuple[dict, list[str], list[str]]:
+    """The walks stored in ``folder`` (``*-walks.npz``, :mod:`pmirl.navigation.walk_store`;
+    not under its data folders): ``(walks by key, the files read, notes on files that could
+    not be read)``."""
+    walks: dict = {}
+    files, notes = [], []
+    for path in sorted(folder.rglob("*-walks.npz")):
+        rel = path.relative_to(folder)
+        if rel.parts[0] in SKIP_FOLDERS and len(rel.parts) > 1:
+            continue
+        try:
+            walks.update(load_walks(path))
+        except ValueError as error:
+            notes.append(f"{rel.as_posix()}: stored walks not used ({error})")
+            continue
+        files.append(rel.as_posix())
+    return walks, files, notes
+
+
+def all_walks(
+    trials: list[Trial], covering: list, seeds, stored: dict | None = None, advance=None
+) -> tuple[list, int]:
+    """:func:`pmirl.browser.walks.trial_walks` of every trial, :data:`WALK_BATCH` at a time
+    (``stored``: walks not to walk again); ``advance(n)`` after each batch. Also the number of
+    walks found in ``stored``."""
     out: list = []
+    found = 0
     for start in range(0, len(trials), WALK_BATCH):
         batch = slice(start, start + WALK_BATCH)
-        out += trial_walks(trials[batch], covering[batch], seeds[batch])
+        walked, n = trial_walks(trials[batch], covering[batch], seeds[batch], stored)
+        out += walked
+        found += n
         if advance is not None:
             advance(len(out) - start)
-    return out
+    return out, found
+
+
+def page_walks(folder: Path, trials, covering, seeds, advance=None) -> tuple[list, list[str]]:
+    """:func:`all_walks` with the walks stored in ``folder`` (:func:`stored_walks`), and the
+    notes on where they came from."""
+    stored, files, notes = stored_walks(folder)
+    walked, found = all_walks(trials, covering, seeds, stored, advance)
+    if files:
+        total = sum(1 if f is None else 2 for f in covering)
+        notes.append(
+            f"agents' walks: {found} of {total} from {', '.join(files)} (the first walk "
+            "of the same agent through the same scene), the others walked here"
+        )
+    return walked, notes
 
 
 def figure_entries(folder: Path, budget: int = FIGURE_BUDGET_BYTES) -> tuple[list[dict], list]:
@@ -253,6 +295,26 @@ def figure_entries(folder: Path, budget: int = FIGURE_BUDGET_BYTES) -> tuple[lis
             }
         )
     return out, notes
+
+
+def _cutoffs(results: list[ResultFile], drop_first, drop_last) -> tuple:
+    """The cut-offs to read the data with: those given, else those the first of ``results``
+    that records them read it with (a demo of simulated data reads it uncut), else None (the
+    reader's default)."""
+    if drop_first is not None or drop_last is not None:
+        return drop_first, drop_last
+    recorded = next((r.cutoffs for r in results if r.cutoffs is not None), None)
+    return recorded if recorded is not None else (None, None)
+
+
+def _read_data(results: list[ResultFile], folder: Path, data, cutoffs: tuple) -> tuple:
+    """``(data path, the results on those data, the trials sorted, the read report)``:
+    :func:`choose_data`, read with the cut-offs of :func:`_cutoffs`."""
+    data_path, same = choose_data(results, folder, None if data is None else Path(data))
+    drop_first, drop_last = _cutoffs(same, *cutoffs)
+    trials, report = read_trials(data_path, drop_first=drop_first, drop_last=drop_last)
+    trials = sorted(trials, key=lambda t: (_natural(t.subject), t.task, t.trial))
+    return data_path, same, trials, report
 
 
 def _natural(subject: str) -> tuple:
@@ -283,7 +345,8 @@ def collect(
             The walks run in a thread beside the rest (:func:`pmirl.fitting.pool.thread_map`;
             ``PMIRL_THREADS=1``: one after the other); nothing depends on it.
         drop_first, drop_last: samples cut at the start / end of each trial when reading the
-            data (``None``: the readers' default, the thesis's 5 and 15).
+            data (both ``None``: those the results record, :func:`_cutoffs`, else the readers'
+            default, the thesis's 5 and 15).
 
     Raises:
         ValueError: no results in ``folder``, or no data (see :func:`choose_data`).
@@ -294,10 +357,8 @@ def collect(
         raise ValueError(
             f"{folder}: no results of pmirl demo, fit, evaluate or reproduce table-4.2 found"
         )
-    data_path, same = choose_data(results, folder, None if data is None else Path(data))
-    trials, report = read_trials(data_path, drop_first=drop_first, drop_last=drop_last)
+    data_path, same, trials, report = _read_data(results, folder, data, (drop_first, drop_last))
     root = (data_path if data_path.is_dir() else data_path.parent).as_posix()
-    trials = sorted(trials, key=lambda t: (_natural(t.subject), t.task, t.trial))
     fits = fitted_models(same)
     if advance is not None and hasattr(advance, "set_total"):
         advance.set_total(len(trials) * (2 if walks else 1))
@@ -314,13 +375,14 @@ def collect(
         parameters = parameter_rows(results, fits, trials, intervals, notes)
         return entries, parameters, figure_entries(folder)
 
-    def walk() -> list | None:
-        return all_walks(trials, covering, seeds, advance) if walks else None
+    def walk() -> tuple[list, list[str]] | None:
+        return page_walks(folder, trials, covering, seeds, advance) if walks else None
 
     # the walks (large NumPy steps, mostly without Python's lock) beside the rest
-    walked, (entries, parameters, (figures, figure_notes)) = thread_map(_call, [walk, views])
-    for entry, pair in zip(entries, walked or (), strict=False):
+    walking, (entries, parameters, (figures, figure_notes)) = thread_map(_call, [walk, views])
+    for entry, pair in zip(entries, walking[0] if walking else (), strict=False):
         add_walks(entry, pair)
+    notes += (walking[1] if walking else []) + figure_notes
     first = fits[0].config if fits else NavigationConfig()
     return {
         "title": f"pmirl study: {folder.resolve().name}",
@@ -328,7 +390,7 @@ def collect(
         "data": str(data_path),
         "read_report": report.summary(),
         "sources": [{"label": r.label, "kind": r.kind} for r in results],
-        "notes": notes + figure_notes,
+        "notes": notes,
         "angles_deg": first.actions.angles_deg.tolist(),
         "subjects": sorted({t.subject for t in trials}, key=_natural),
         "tasks": sorted({t.task for t in trials}),

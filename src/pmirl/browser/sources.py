@@ -36,6 +36,8 @@ class ResultFile:
         label: its path relative to the output folder (shown on the page).
         kind: one of :data:`KINDS`.
         data: the data folder or file it was computed from, if recorded.
+        cutoffs: the ``(drop_first, drop_last)`` it read the data with, if recorded (an entry
+            None: the reader's default).
         subjects / tasks: the subjects and tasks it was restricted to (None: all).
         navigation: the :class:`pmirl.navigation.decisions.NavigationConfig` as a dict, if
             recorded (None: the defaults).
@@ -51,6 +53,7 @@ class ResultFile:
     label: str
     kind: str
     data: Path | None = None
+    cutoffs: tuple[int | None, int | None] | None = None
     subjects: tuple[str, ...] | None = None
     tasks: tuple[int, ...] | None = None
     navigation: dict | None = None
@@ -114,6 +117,7 @@ def parse_result(path: Path, label: str, content: dict, kind: str) -> ResultFile
     """A :class:`ResultFile` from a parsed file of a known ``kind``."""
     if kind == "demo":
         data = content.get("data", {}).get("read_from")
+        cutoffs = content.get("data", {}).get("cutoffs")
         settings = content.get("settings", {})
         return _from_evaluation(
             path,
@@ -121,6 +125,7 @@ def parse_result(path: Path, label: str, content: dict, kind: str) -> ResultFile
             kind,
             content.get("evaluation", {}),
             data=Path(data) if data else None,
+            cutoffs=tuple(cutoffs) if cutoffs else None,
             subjects=_tuple(settings.get("subjects"), str),
             tasks=_tuple(settings.get("tasks"), int),
             navigation=settings.get("navigation"),

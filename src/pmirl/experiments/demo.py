@@ -198,6 +198,7 @@ def simulate(settings: dict, out: Path) -> tuple[list, dict, dict]:
     info = {
         "paths": {k: str(v) for k, v in paths.items()},
         "read_from": str(table_dir),
+        "cutoffs": [0, 0],
         "read_report": report.summary(),
         "roundtrip": roundtrip_check(read, vr),
         "n_simulated": len(trials),
@@ -402,7 +403,12 @@ def _read(config: Config, settings: dict, out: Path, advance) -> tuple:
     )
     if not trials:
         raise ValueError(f"{data_dir}: no trials")
-    info = {"read_from": str(data_dir), "read_report": report.summary(), "notes": report.notes}
+    info = {
+        "read_from": str(data_dir),
+        "cutoffs": [config.drop_first, config.drop_last],  # None: the reader's default
+        "read_report": report.summary(),
+        "notes": report.notes,
+    }
     return trials, truth, info, data_dir
 
 

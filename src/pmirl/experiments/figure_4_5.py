@@ -40,7 +40,10 @@ over trials is a percentile bootstrap over trials (``n_bootstrap`` resamples, se
 
 Outputs (``out/``): ``figure-4.5.png``, ``figure-4.5.csv`` (per task, walker and measure:
 mean, interval, trials), ``figure-4.5-trials.csv`` (every walk: subject, trial, task, walker,
-walk, counts, steps, end reached) and ``figure-4.5.json``.
+walk, counts, steps, end reached), ``figure-4.5-walks.npz`` (per trial the positions of the
+first walk of the modular and of the Reflex agent, keyed by what defines them,
+:mod:`pmirl.navigation.walk_store`; the study page shows these instead of walking again) and
+``figure-4.5.json``.
 """
 
 from __future__ import annotations
@@ -66,6 +69,7 @@ from pmirl.navigation.simulate import (
     median_step,
     trial_hits,
 )
+from pmirl.navigation.walk_store import keyed_walks, save_walks
 from pmirl.report import (
     fmt,
     markdown_table,
@@ -376,12 +380,17 @@ def _trial_jobs(config: Config, human: Trial, walkers: dict, seed: int) -> list[
     return jobs
 
 
-def _task_records(config: Config, task: int, humans: list[Trial], walkers: dict, seed) -> list:
-    """Per human trial, its record and every agent walk's through its scene; the walks of
-    the whole task in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
+def _task_records(
+    config: Config, task: int, humans: list[Trial], walkers: dict, seed
+) -> tuple[list, dict]:
+    """Per human trial, its record and every agent walk's through its scene, and the first
+    walk of each storable agent there (:func:`pmirl.navigation.walk_store.keyed_walks`); the
+    walks of the whole task in lockstep (:func:`pmirl.navigation.lockstep.walk_many`)."""
     seeds = spawn_seeds(seed, len(humans))
     jobs = [_trial_jobs(config, h, walkers, s) for h, s in zip(humans, seeds, strict=True)]
-    walks = iter(walk_many([job for trial in jobs for _, _, job in trial], config.navigation))
+    flat = [job for trial in jobs for _, _, job in trial]
+    walked = walk_many(flat, config.navigation)
+    walks = iter(walked)
     records = []
     for human, trial in zip(humans, jobs, strict=True):
         records.append(_record(task, "human", human, 0, human, config.count_after_last))
@@ -389,22 +398,26 @@ def _task_records(config: Config, task: int, humans: list[Trial], walkers: dict,
             _record(task, name, human, j, next(walks), config.count_after_last)
             for name, j, _ in trial
         ]
-    return records
+    return records, keyed_walks(flat, walked, config.navigation)
 
 
-def _walk_tasks(config, trials, tasks, fits, seed: int, step) -> tuple[list[dict], dict]:
-    """Every walk of every task: the records and the Reflex agent's eta per task."""
+def _walk_tasks(config, trials, tasks, fits, seed: int, step) -> tuple[list[dict], dict, dict]:
+    """Every walk of every task: the records, the Reflex agent's eta per task and the stored
+    walks (:func:`_task_records`)."""
     records: list[dict] = []
     reflex_eta: dict[str, float] = {}
+    stored: dict = {}
     for task, task_seed in zip(tasks, spawn_seeds(seed, len(tasks)), strict=True):
         step(0, description=f"Figure 4.5: task {task} walks")
         humans = [t for t in trials if t.task == task]
         walkers = _walkers(config, humans, fits[task] if fits else None)
         if "reflex" in walkers and config.reflex_sampling == "softmax":
             reflex_eta[str(task)] = walkers["reflex"][0].eta_used
-        records += _task_records(config, task, humans, walkers, task_seed)
+        task_records, task_walks = _task_records(config, task, humans, walkers, task_seed)
+        records += task_records
+        stored.update(task_walks)
         step(len(humans))
-    return records, reflex_eta
+    return records, reflex_eta, stored
 
 
 def _summary(config: Config, rows, records, reflex_eta, fits, tasks) -> dict:
@@ -425,8 +438,10 @@ def _summary(config: Config, rows, records, reflex_eta, fits, tasks) -> dict:
 
 
 def run(config: Config, out: Path | str, progress: bool = True, **inputs: Any) -> ExperimentResult:
-    """Count hits and draw Figure 4.5; write ``figure-4.5.{png,csv,json}`` and
-    ``figure-4.5-trials.csv``.
+    """Count hits and draw Figure 4.5; write ``figure-4.5.{png,csv,json}``,
+    ``figure-4.5-trials.csv`` and ``figure-4.5-walks.npz`` (per trial the first walk of the
+    modular and the Reflex agent, :mod:`pmirl.navigation.walk_store`: the study page shows
+    them).
 
     Args: those of the Figure 4.4 run (``config``, ``out``, ``progress``; ``inputs``:
     ``trials`` and ``fits`` if already read / made, ``advance``, an outer progress callback of
@@ -445,13 +460,14 @@ def run(config: Config, out: Path | str, progress: bool = True, **inputs: Any) -
         step = walk.advance or bar
         if "modular" in config.agents:
             fits = config.task_fits(trials, tasks, fits, seeds[0], step, "Figure 4.5")
-        records, reflex_eta = _walk_tasks(config, trials, tasks, fits, seeds[1], step)
+        records, reflex_eta, stored = _walk_tasks(config, trials, tasks, fits, seeds[1], step)
     walkers = [w for w in WALKERS if w == "human" or w in config.agents]
     rows = summarize(records, tasks, walkers, config.level, config.n_bootstrap, seeds[2])
     files = {
         "png": str(plot(rows, config, out / f"{STEM}.png")),
         "csv": str(write_csv(out / f"{STEM}.csv", rows, SUMMARY_COLUMNS)),
         "trials_csv": str(write_csv(out / f"{STEM}-trials.csv", records, TRIAL_COLUMNS)),
+        "walks": str(save_walks(out / f"{STEM}-walks.npz", stored)),
         "json": str(out / f"{STEM}.json"),
     }
     content = _summary(config, rows, records, reflex_eta, fits, tasks)
