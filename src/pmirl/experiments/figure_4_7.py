@@ -41,7 +41,7 @@ from pmirl.navigation.fit import DISCOUNT_NAMES as DISCOUNTS
 from pmirl.navigation.fit import (
     MODULE_NAMES,
     ScaledFit,
-    fit_decisions,
+    fit_decisions_many,
 )
 from pmirl.navigation.fit import WEIGHT_NAMES as WEIGHTS
 from pmirl.navigation.scenes import subject_key
@@ -139,9 +139,8 @@ class Config(ScaledFit):
 # ----- fits ------------------------------------------------------------------------------------
 
 
-def fit_trial(data, config: Config, seed: int) -> dict:
-    """One trial's fit: weights, discounts, eta, log likelihood and the bounds hit."""
-    result = fit_decisions(data, config.model(), config.fit_settings(seed))
+def trial_row(result) -> dict:
+    """One trial's fit as a row: weights, discounts, eta, log likelihood and the bounds hit."""
     weights, discounts = result.normalized_rewards, result.discounts
     at = result.at_bounds()
     row = {f"{m}.weight": float(weights[k]) for k, m in enumerate(MODULE_NAMES)}
@@ -160,9 +159,8 @@ def fit_trial(data, config: Config, seed: int) -> dict:
     return row
 
 
-def fit_subject(data, config: Config, seed: int) -> dict:
+def subject_entry(result, data, config: Config) -> dict:
     """A subject's fit on all its decisions of the task, with delta-method intervals."""
-    result = fit_decisions(data, config.model(), config.fit_settings(seed))
     intervals = fit_intervals(result, data.demos, config.level)
     return {
         "n_decisions": result.n_decisions,
@@ -171,6 +169,12 @@ def fit_subject(data, config: Config, seed: int) -> dict:
         "converged": result.converged,
         "intervals": intervals,
     }
+
+
+def fit_blocks(datas: list, config: Config, seeds: list[int]) -> list:
+    """The fits of ``datas`` (decisions), all at once (:func:`fit_decisions_many`; each
+    seeded by its own seed, so the blocks a study is cut into do not change them)."""
+    return fit_decisions_many(datas, config.model(), [config.fit_settings(s) for s in seeds])
 
 
 def summarize(trial_rows: list[dict], subject_fits: dict, config: Config) -> list[dict]:
@@ -420,32 +424,75 @@ def _task_trials(config: Config, trials) -> list[Trial]:
     return sorted(trials, key=lambda t: (subject_key(t.subject), t.trial))
 
 
-def _trial_unit(unit: tuple, _seed: int) -> dict:
-    """One trial's fit, or the reason it is skipped: a work unit (seeded by its own seed)."""
-    trial, config, seed = unit
-    key = {"subject": trial.subject, "trial": trial.trial}
-    try:
-        data, _ = decisions([trial], config.navigation)
-    except ValueError as err:
-        return {**key, "reason": str(err)}
-    if len(data) < config.min_decisions:
-        return {**key, "reason": f"{len(data)} decisions < {config.min_decisions}"}
-    return {**key, **fit_trial(data, config, seed)}
+TRIAL_BLOCK = 32
+"""Trials per work unit: their fits run together (:func:`fit_blocks`); on a Dask cluster the
+blocks are spread over the workers."""
+SUBJECT_BLOCK = 8
+"""Subjects per work unit of the subject fits."""
 
 
-def _subject_unit(unit: tuple, _seed: int) -> dict:
-    """One subject's fit on all its trials of the task: a work unit (its own seed)."""
-    trials, config, seed = unit
-    data, _ = decisions(trials, config.navigation)
-    return fit_subject(data, config, seed)
+def _trials_unit(block: list[tuple], _seed: int, advance=None) -> list[dict]:
+    """The fits of a block of ``(trial, config, seed)``, or the reasons trials are skipped: a
+    work unit (each trial seeded by its own seed)."""
+    rows, fitted = [], []
+    for trial, config, seed in block:
+        key = {"subject": trial.subject, "trial": trial.trial}
+        try:
+            data, _ = decisions([trial], config.navigation)
+        except ValueError as err:
+            rows.append({**key, "reason": str(err)})
+            continue
+        if len(data) < config.min_decisions:
+            rows.append({**key, "reason": f"{len(data)} decisions < {config.min_decisions}"})
+            continue
+        rows.append(key)
+        fitted.append((key, data, seed))
+    if fitted:
+        config = block[0][1]
+        results = fit_blocks([d for _, d, _ in fitted], config, [s for *_, s in fitted])
+        for (key, _, _), result in zip(fitted, results, strict=True):
+            key.update(trial_row(result))
+    if advance is not None:
+        advance(len(block))
+    return rows
+
+
+def _subjects_unit(block: list[tuple], _seed: int, advance=None) -> list[dict]:
+    """The fits of a block of subjects ``(trials, config, seed)`` on all their trials of the
+    task, with intervals: a work unit."""
+    config = block[0][1]
+    datas = [decisions(trials, config.navigation)[0] for trials, _, _ in block]
+    results = fit_blocks(datas, config, [seed for *_, seed in block])
+    out = [subject_entry(r, d, config) for r, d in zip(results, datas, strict=True)]
+    if advance is not None:
+        advance(len(block))
+    return out
+
+
+def _blocks(items: list, size: int) -> dict[int, list]:
+    return {i: items[i : i + size] for i in range(0, len(items), size)}
 
 
 def _fit_trials(config: Config, trials, seeds, advance) -> tuple[list[dict], list[dict]]:
-    """One fit per trial with enough decisions; the others listed with the reason. Each trial
-    is a work unit (:func:`pmirl.parallel.map_units`)."""
-    units = dict(enumerate((t, config, s) for t, s in zip(trials, seeds, strict=False)))
-    done = list(map_units(_trial_unit, units, advance=advance).values())
+    """One fit per trial with enough decisions; the others listed with the reason. Blocks of
+    :data:`TRIAL_BLOCK` trials are work units (:func:`pmirl.parallel.map_units`)."""
+    units = _blocks([(t, config, s) for t, s in zip(trials, seeds, strict=False)], TRIAL_BLOCK)
+    steps = {k: len(v) for k, v in units.items()}
+    done = [r for rows in map_units(_trials_unit, units, advance=advance, steps=steps).values()
+            for r in rows]  # fmt: skip
     return [r for r in done if "reason" not in r], [r for r in done if "reason" in r]
+
+
+def _fit_subjects(config: Config, trials, subjects, seeds, advance) -> dict:
+    """Every subject's fit on all its trials of the task (blocks of :data:`SUBJECT_BLOCK`
+    subjects are work units)."""
+    items = [([t for t in trials if t.subject == s], config, seed) for s, seed in zip(
+        subjects, seeds, strict=True)]  # fmt: skip
+    units = _blocks(items, SUBJECT_BLOCK)
+    steps = {k: len(v) for k, v in units.items()}
+    done = map_units(_subjects_unit, units, advance=advance, steps=steps)
+    entries = [e for k in units for e in done[k]]
+    return dict(zip(subjects, entries, strict=True))
 
 
 def _between(trial_rows: list[dict], config: Config) -> list[dict]:
@@ -490,11 +537,7 @@ def run(
         trial_rows, skipped = _fit_trials(config, trials, seeds, advance)
         subject_fits = {}
         if config.subject_fits:
-            units = {
-                subject: ([t for t in trials if t.subject == subject], config, seed)
-                for subject, seed in zip(subjects, seeds[len(trials) :], strict=True)
-            }
-            subject_fits = map_units(_subject_unit, units, advance=advance)
+            subject_fits = _fit_subjects(config, trials, subjects, seeds[len(trials) :], advance)
     if not trial_rows:
         raise ValueError(
             "no trial could be fitted (all skipped): "

@@ -13,6 +13,7 @@ result reports those parameters as NaN, never as a number.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -22,7 +23,9 @@ from pmirl.features import Demonstrations
 from pmirl.fitting.cmaes import fit_cmaes
 from pmirl.fitting.intervals import hessian_intervals, profile_intervals, profile_likelihood
 from pmirl.fitting.lbfgs import fit_lbfgs
+from pmirl.fitting.lockstep import fit_lbfgs_many
 from pmirl.fitting.result import FitResult
+from pmirl.fitting.stack import seeds_for
 from pmirl.model import ModularModel
 from pmirl.objective import Objective
 
@@ -144,10 +147,48 @@ def fit(
     return result
 
 
+@single_threaded_blas
+def fit_many(
+    model: ModularModel,
+    demos: Sequence[Demonstrations],
+    method: str = "lbfgs",
+    l1: float = 0.0,
+    random_state: int | Sequence[int] = 0,
+    objectives: Sequence[Objective | None] | None = None,
+    **options,
+) -> list[FitResult]:
+    """:func:`fit` (without intervals) of ``model`` on each data set: with L-BFGS all at once
+    (:func:`pmirl.fitting.lockstep.fit_lbfgs_many`: scipy's algorithm for each, their
+    evaluations batched), with CMA-ES one after the other.
+
+    Args:
+        model, method, l1, options: as :func:`fit`.
+        demos: the data sets.
+        random_state: the optimizers' seed, one for all or one per data set.
+        objectives: per data set an optional prebuilt :class:`Objective` (its weights and
+            likelihood are kept).
+    """
+    require_x64()
+    if method not in METHODS:
+        raise ValueError(f"unknown method '{method}'; choose one of {METHODS}")
+    objectives = [None] * len(demos) if objectives is None else list(objectives)
+    prepared = [_identified(model, d, o, l1) for d, o in zip(demos, objectives, strict=True)]
+    seeds = seeds_for(random_state, len(prepared))
+    if method == "lbfgs":
+        results = fit_lbfgs_many([p[1] for p in prepared], random_state=seeds, **options)
+    else:
+        pairs = zip(prepared, seeds, strict=True)
+        results = [fit_cmaes(p[1], random_state=s, **options) for p, s in pairs]
+    for result, (_, _, missing) in zip(results, prepared, strict=True):
+        result.not_identified = missing
+    return results
+
+
 __all__ = [
     "FitResult",
     "Objective",
     "fit",
+    "fit_many",
     "fit_cmaes",
     "fit_lbfgs",
     "hessian_intervals",

@@ -89,22 +89,30 @@ def fit_lbfgs(
 
     The best end point wins; every start's objective is kept in ``extra["start_objectives"]``.
     """
-    model = objective.model
     starts = objective_starts(objective, n_starts, random_state, x0)
     start_time = time.perf_counter()
     before = objective.n_evaluations
     runs = [_run_unit_cube(objective, s, max_iterations, tol) for s in starts]
+    return lbfgs_result(objective, runs, before, start_time)
+
+
+def lbfgs_result(
+    objective: Objective, runs: list, before: int, started: float, wall_time: float | None = None
+) -> FitResult:
+    """The :class:`FitResult` of L-BFGS-B ``runs`` (scipy results, ``x`` in parameter units)
+    on ``objective``: the best end point, its log likelihood and objective, the evaluations
+    since ``before`` and the time since ``started`` (or ``wall_time``)."""
     best = min(runs, key=lambda r: r.fun)
     ll, pen = objective.values_at(best.x)
     return FitResult(
-        model=model,
+        model=objective.model,
         params=best.x,
         log_likelihood=ll,
         objective=pen,
         n_evaluations=objective.n_evaluations - before,
         converged=bool(best.success),
         message=str(best.message),
-        wall_time=time.perf_counter() - start_time,
+        wall_time=time.perf_counter() - started if wall_time is None else wall_time,
         optimizer="lbfgs",
         n_decisions=objective.n_decisions,
         extra={"start_objectives": [float(-r.fun) for r in runs], "n_starts": len(runs)},

@@ -38,7 +38,7 @@ import numpy as np
 from pmirl._threads import single_threaded_blas
 from pmirl.data.trial import Trial
 from pmirl.features import Demonstrations, Features
-from pmirl.fitting import INTERVAL_METHODS, METHODS, FitResult, fit
+from pmirl.fitting import INTERVAL_METHODS, METHODS, FitResult, fit, fit_many
 from pmirl.model import ModularModel
 from pmirl.modules import Module
 from pmirl.navigation.agents import ModularAgent
@@ -265,9 +265,6 @@ def fit_decisions(
     settings = settings or FitSettings()
     demos = _demos(data)
     model = model or navigation_model()
-    objective = Objective(
-        model, demos, weights=weights, l1=settings.l1, likelihood=settings.likelihood
-    )
     return fit(
         model,
         demos,
@@ -276,8 +273,48 @@ def fit_decisions(
         random_state=settings.random_state,
         intervals=settings.intervals,
         level=settings.level,
-        objective=objective,
+        objective=_objective(model, demos, settings, weights),
         **settings.optimizer_options,
+    )
+
+
+def _objective(model, demos: Demonstrations, settings: FitSettings, weights=None) -> Objective:
+    return Objective(model, demos, weights=weights, l1=settings.l1, likelihood=settings.likelihood)
+
+
+@single_threaded_blas
+def fit_decisions_many(
+    data: Sequence[NavigationDecisions | Demonstrations],
+    model: ModularModel | None = None,
+    settings: Sequence[FitSettings] = (),
+) -> list[FitResult]:
+    """:func:`fit_decisions` of each data set with its settings (those may differ only in
+    their seed): with L-BFGS all at once (:func:`pmirl.fitting.fit_many`, the same fits but
+    for the rounding of the batched evaluations), otherwise one after the other.
+
+    Raises:
+        ValueError: not one settings per data set, or settings that differ beyond the seed.
+    """
+    settings = list(settings)
+    if len(settings) != len(data):
+        raise ValueError(f"{len(data)} data sets and {len(settings)} settings")
+    if not settings:
+        return []
+    first = settings[0]
+    if any(s.replace(random_state=first.random_state) != first for s in settings):
+        raise ValueError("fit_decisions_many: the settings may differ only in random_state")
+    model = model or navigation_model()
+    if first.method != "lbfgs" or first.intervals is not None:
+        return [fit_decisions(d, model, s) for d, s in zip(data, settings, strict=True)]
+    demos = [_demos(d) for d in data]
+    return fit_many(
+        model,
+        demos,
+        method=first.method,
+        l1=first.l1,
+        random_state=[s.random_state for s in settings],
+        objectives=[_objective(model, d, first) for d in demos],
+        **first.optimizer_options,
     )
 
 
