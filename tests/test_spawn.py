@@ -102,3 +102,20 @@ def test_stop_ends_the_process():
     with pytest.raises(SpawnError, match="exited with -9"):
         future.result(timeout=60)
     future.stop()  # ended already: nothing to do
+
+
+def test_a_prestarted_process_preloads_and_takes_one_call():
+    """Prestarted starts the interpreter and imports its preloaded modules before the call
+    (a module that cannot be imported ends it); the call runs there, once; a process left
+    unused is ended when its block exits."""
+    from pmirl._spawn import Prestarted
+
+    with Prestarted(("json", "pmirl.fitting")) as process:
+        assert process.call(os.getpid).result(timeout=120) != os.getpid()
+        with pytest.raises(RuntimeError, match="one call"):
+            process.call(os.getpid)
+    with pytest.raises(SpawnError, match="exited with 1"):
+        Prestarted(("no_such_module_here",)).call(os.getpid).result(timeout=120)
+    with Prestarted() as unused:
+        child = unused._process
+    assert child.wait(timeout=30) != 0  # killed, not left waiting for a call

@@ -57,52 +57,90 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
     :func:`report_progress`; an exception of ``progress`` is what ``result()`` raises (after
     the process has ended).
     """
-    payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
-    future = ProcessFuture()
-    try:
-        process = subprocess.Popen(
-            [sys.executable, "-c", _BOOT, str(Path(__file__).resolve().parent.parent)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-        )
-    except OSError as error:
-        future.set_exception(SpawnError(f"could not start {sys.executable}: {error}"))
-        return future
-    future._process = process
+    return Prestarted().call(fn, *args, progress=progress)
 
-    def wait() -> None:
+
+class Prestarted:
+    """A process started now, for one call later (:meth:`call`): its interpreter starts and
+    imports ``preload`` (module names) while this process does other work, so the call does
+    not wait for them (importing pmirl, JAX and NumPyro takes ~3 s). :meth:`stop` (or leaving
+    its ``with`` block) ends it if it was not given a call."""
+
+    def __init__(self, preload: tuple[str, ...] = ()) -> None:
+        self._error: OSError | None = None
+        self._process: subprocess.Popen | None = None
+        self._used = False
         try:
-            process.stdin.write(payload)
-            process.stdin.close()
-        except OSError:  # it died before reading the call: no result, said below
-            pass
-        reply, broken = None, None
-        for tag, body in _frames(process.stdout):
-            if tag == _PROGRESS and progress is not None and broken is None:
-                try:
-                    progress(int(body))
-                except Exception as error:  # noqa: BLE001 - raised by result(), not lost here
-                    broken = error
-            elif tag == _RESULT:
-                reply = body
-        process.wait()
-        if broken is not None:  # else the future would never be resolved
-            future.set_exception(broken)
-            return
-        try:
-            ok, value = pickle.loads(reply)
-        except Exception:  # noqa: BLE001 - no result at all: say how the process ended
-            future.set_exception(
-                SpawnError(f"the process of {fn.__qualname__} exited with {process.returncode}")
+            self._process = subprocess.Popen(
+                [sys.executable, "-c", _BOOT, str(Path(__file__).resolve().parent.parent)]
+                + [",".join(preload)],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
             )
-            return
-        if ok:
-            future.set_result(value)
-        else:
-            future.set_exception(value)
+        except OSError as error:
+            self._error = error
 
-    Thread(target=wait, daemon=True).start()
-    return future
+    def stop(self) -> None:
+        """End the process if it is still running and was not given a call (a call's process
+        is its future's: :meth:`ProcessFuture.stop`)."""
+        if self._process is not None and self._process.poll() is None:
+            self._process.kill()
+
+    def __enter__(self) -> Prestarted:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()  # never given a call (the caller failed first): not left waiting
+
+    def call(
+        self, fn: Callable, *args, progress: Callable[[int], None] | None = None
+    ) -> ProcessFuture:
+        """``fn(*args)`` in the process (once): as :func:`spawned`."""
+        if self._used:
+            raise RuntimeError("a Prestarted process takes one call")
+        self._used = True
+        future = ProcessFuture()
+        if self._process is None:
+            future.set_exception(SpawnError(f"could not start {sys.executable}: {self._error}"))
+            return future
+        process, self._process = self._process, None
+        future._process = process
+        payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
+        Thread(target=_wait, args=(process, payload, fn, progress, future), daemon=True).start()
+        return future
+
+
+def _wait(process, payload: bytes, fn: Callable, progress, future: ProcessFuture) -> None:
+    """Send the call, relay its progress, and resolve ``future`` (a thread of the caller)."""
+    try:
+        process.stdin.write(payload)
+        process.stdin.close()
+    except OSError:  # it died before reading the call: no result, said below
+        pass
+    reply, broken = None, None
+    for tag, body in _frames(process.stdout):
+        if tag == _PROGRESS and progress is not None and broken is None:
+            try:
+                progress(int(body))
+            except Exception as error:  # noqa: BLE001 - raised by result(), not lost here
+                broken = error
+        elif tag == _RESULT:
+            reply = body
+    process.wait()
+    if broken is not None:  # else the future would never be resolved
+        future.set_exception(broken)
+        return
+    try:
+        ok, value = pickle.loads(reply)
+    except Exception:  # noqa: BLE001 - no result at all: say how the process ended
+        future.set_exception(
+            SpawnError(f"the process of {fn.__qualname__} exited with {process.returncode}")
+        )
+        return
+    if ok:
+        future.set_result(value)
+    else:
+        future.set_exception(value)
 
 
 _PROGRESS, _RESULT = b"P", b"R"
@@ -134,15 +172,18 @@ def report_progress(n: int = 1) -> None:
 
 
 _BOOT = (
-    "import sys\n"
+    "import sys, importlib\n"
     "if sys.argv[1] not in sys.path:\n"
     "    sys.path.insert(0, sys.argv[1])\n"
     "from pmirl._spawn import _serve\n"
+    "for name in filter(None, sys.argv[2].split(',')):\n"
+    "    importlib.import_module(name)\n"
     "_serve()\n"
 )
 """The child's program: this ``pmirl``'s folder (``argv[1]``) on its path where it is not
 already (a source tree the caller put on ``sys.path``, say; an installed pmirl is found as
-usual, so site-packages never moves before the standard library), then :func:`_serve`."""
+usual, so site-packages never moves before the standard library), the modules to preload
+(``argv[2]``, comma-separated), then :func:`_serve`."""
 
 
 def _orphaned(parent: int, interval_s: float = 1.0) -> None:

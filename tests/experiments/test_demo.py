@@ -286,7 +286,20 @@ def test_a_failing_lane_stops_the_hierarchical_process(tmp_path, monkeypatch):
         def stop(self):
             Spawned.stopped += 1
 
-    monkeypatch.setattr(demo, "spawned", lambda *args, **kwargs: Spawned())
+    class Process:
+        def __init__(self, preload):
+            assert "numpyro" in preload  # imported while the data are read
+
+        def call(self, *args, **kwargs):
+            return Spawned()
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return None
+
+    monkeypatch.setattr(demo, "Prestarted", Process)
 
     def broken(self):
         raise RuntimeError("lane 1 broke")

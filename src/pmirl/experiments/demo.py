@@ -35,6 +35,7 @@ against each other in the path-only task.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
 import json
@@ -45,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pmirl._spawn import SpawnError, spawned
+from pmirl._spawn import Prestarted, SpawnError
 from pmirl.data.io import read_trials
 from pmirl.experiments import registry
 from pmirl.experiments.registry import ExperimentResult
@@ -508,7 +509,8 @@ class _Lanes:
     1. the pooled fits and their evaluation, then the figures drawn from those fits
        (:data:`FIGURES`);
     2. the figures that fit on their own: :data:`OTHER_FIGURES`;
-    3. the hierarchical fit, in a process of its own (:func:`pmirl._spawn.spawned`).
+    3. the hierarchical fit, in a process of its own (``process``, started with the demo,
+       :class:`pmirl._spawn.Prestarted`: its imports overlap the reading of the data).
 
     Each step has its own seeds and no step reads another's results across the lanes, so the
     results do not depend on where they run (tested). Lanes 1 and 2 share this process in two
@@ -526,6 +528,7 @@ class _Lanes:
     fields: dict[str, dict]
     out: Path
     advance: object
+    process: Prestarted | None = None
 
     def fitted(self) -> tuple:
         """Lane 1: ``((evaluation, fits, per_task), figures, timings)``."""
@@ -557,12 +560,12 @@ class _Lanes:
         return hierarchical, {"hierarchical": time.perf_counter() - tick}
 
     def spawned_hierarchical(self):
-        """Lane 3 in a process of its own (:func:`pmirl._spawn.spawned`): ``(future, wait)``,
+        """Lane 3 in :attr:`process` (:meth:`pmirl._spawn.Prestarted.call`): ``(future, wait)``,
         ``wait()`` waiting for it and returning what :meth:`hierarchical` does
         (``future.stop()`` ends the process)."""
         self.advance(0, description="hierarchical Bayesian fit")
         tick = time.perf_counter()
-        future = spawned(demo_posterior, *self._posterior_args())
+        future = self.process.call(demo_posterior, *self._posterior_args())
 
         def wait():
             try:
@@ -587,9 +590,11 @@ class _Lanes:
         """
         threads = None if self.settings["method"] == "lbfgs" else 1
         fits = skip_reason(self.truth, self.settings["quick"]) is None
-        future, wait = (
-            self.spawned_hierarchical() if fits and default_threads() > 1 else (None, None)
-        )
+        future, wait = (None, None)
+        if fits and self.process is not None:
+            future, wait = self.spawned_hierarchical()
+        elif self.process is not None:
+            self.process.stop()
         try:
             first, second = thread_map(lambda lane: lane(), [self.fitted, self.others], threads)
         except BaseException:
@@ -599,6 +604,23 @@ class _Lanes:
         third = self.hierarchical() if wait is None else wait()
         figures = {**first[1], **second[0]}
         return first[0], figures, third[0], {**first[2], **second[1], **third[1]}
+
+
+HIERARCHICAL_MODULES = ("pmirl.population.demo_fit", "pmirl.population.study", "numpyro", "arviz")
+"""What the hierarchical fit's process imports while the demo reads its data."""
+
+
+def _hierarchical_process(config: Config, settings: dict):
+    """The process of the hierarchical fit, started now (its imports, ~3 s, overlap the
+    reading of the data), where the fit will run in a process: on several threads, when
+    :func:`pmirl.population.demo_fit.skip_reason` will not skip it. A context: the process,
+    or None (``nullcontext``); leaving it ends a process never given the fit."""
+    if default_threads() < 2:
+        return contextlib.nullcontext()
+    truth = {} if config.data is None else _given_data(config.data)[1]
+    if skip_reason(truth, settings["quick"]) is not None:
+        return contextlib.nullcontext()
+    return Prestarted(HIERARCHICAL_MODULES)
 
 
 def _n_steps(settings, trials, folds, fields, model) -> int:
@@ -656,14 +678,17 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
     start = time.perf_counter()
     model = navigation_model()
     seeds = spawn_seeds(settings["seed"], 4)
-    with progress_bar(1, "pmirl demo", enabled=progress) as advance:
+    with (
+        _hierarchical_process(config, settings) as process,
+        progress_bar(1, "pmirl demo", enabled=progress) as advance,
+    ):
         advance(0, description="simulating or reading the data")
         trials, truth, data_info, data_dir = _read(config, settings, out, advance)
         timings = {"data": time.perf_counter() - start}
         folds = _folds(trials, settings["n_folds"])
         fields = _figure_fields(settings, data_dir, seeds, list(folds))
         advance.set_total(_n_steps(settings, trials, folds, fields, model))
-        lanes = _Lanes(settings, seeds, model, trials, truth, folds, fields, out, advance)
+        lanes = _Lanes(settings, seeds, model, trials, truth, folds, fields, out, advance, process)
         (evaluation, fits, per_task), figures, hierarchical, lane_times = lanes.run()
         timings.update(lane_times)
         advance(0, description="writing the report")
