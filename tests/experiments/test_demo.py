@@ -96,6 +96,10 @@ def test_the_page_reads_the_data_as_the_demo_did_and_shows_figure_4_5s_walks(qui
     assert f"agents' walks: {2 * n} of {2 * n} from figure-4.5/figure-4.5-walks.npz" in " ".join(
         content["notes"]
     )
+    # the demo hands the page its trials: the page is the one `pmirl browse` writes
+    trials, _ = read_trials(out / "data" / "table", drop_first=0, drop_last=0)
+    given = collect(out, trials=trials[::-1], read_report=result["data"]["read_report"])
+    assert given == content
 
 
 def test_figure_inputs_follow_the_run_signature():

@@ -307,14 +307,27 @@ def _cutoffs(results: list[ResultFile], drop_first, drop_last) -> tuple:
     return recorded if recorded is not None else (None, None)
 
 
-def _read_data(results: list[ResultFile], folder: Path, data, cutoffs: tuple) -> tuple:
-    """``(data path, the results on those data, the trials sorted, the read report)``:
-    :func:`choose_data`, read with the cut-offs of :func:`_cutoffs`."""
+def _results(folder: Path) -> tuple[list[ResultFile], list[str]]:
+    """:func:`find_results` of ``folder``; a ValueError when there are none."""
+    results, skipped = find_results(folder)
+    if not results:
+        raise ValueError(
+            f"{folder}: no results of pmirl demo, fit, evaluate or reproduce table-4.2 found"
+        )
+    return results, skipped
+
+
+def _read_data(results: list[ResultFile], folder: Path, data, cutoffs: tuple, given) -> tuple:
+    """``(data path, the results on those data, the trials sorted, the read report's
+    summary)``: :func:`choose_data`, read with the cut-offs of :func:`_cutoffs` (unless
+    ``given``, the pair, holds trials)."""
     data_path, same = choose_data(results, folder, None if data is None else Path(data))
-    drop_first, drop_last = _cutoffs(same, *cutoffs)
-    trials, report = read_trials(data_path, drop_first=drop_first, drop_last=drop_last)
-    trials = sorted(trials, key=lambda t: (_natural(t.subject), t.task, t.trial))
-    return data_path, same, trials, report
+    if given[0] is None:
+        drop_first, drop_last = _cutoffs(same, *cutoffs)
+        trials, report = read_trials(data_path, drop_first=drop_first, drop_last=drop_last)
+        given = (trials, report.summary())
+    trials = sorted(given[0], key=lambda t: (_natural(t.subject), t.task, t.trial))
+    return data_path, same, trials, given[1]
 
 
 def _natural(subject: str) -> tuple:
@@ -330,6 +343,8 @@ def collect(
     advance=None,
     drop_first: int | None = None,
     drop_last: int | None = None,
+    trials: list[Trial] | None = None,
+    read_report: str | None = None,
 ) -> dict:
     """Everything the page shows (module docstring), JSON-ready.
 
@@ -341,23 +356,21 @@ def collect(
         intervals: compute the parameters' intervals (:func:`fit_intervals`; JAX compiles
             the Hessian of each data size).
         advance: progress callback, called once per trial's predictions and with the count
-            of each batch of trials walked (``set_total`` is called first when it has one).
-            The walks run in a thread beside the rest (:func:`pmirl.fitting.pool.thread_map`;
-            ``PMIRL_THREADS=1``: one after the other); nothing depends on it.
+            of each batch of trials walked (``set_total`` first when it has one). The walks
+            run in a thread beside the rest (``PMIRL_THREADS=1``: one after the other).
         drop_first, drop_last: samples cut at the start / end of each trial when reading the
             data (both ``None``: those the results record, :func:`_cutoffs`, else the readers'
             default, the thesis's 5 and 15).
+        trials, read_report: the data's trials as read so (and the read report's summary),
+            where the caller has them (the demo): not read again.
 
     Raises:
         ValueError: no results in ``folder``, or no data (see :func:`choose_data`).
     """
     folder = Path(folder)
-    results, skipped = find_results(folder)
-    if not results:
-        raise ValueError(
-            f"{folder}: no results of pmirl demo, fit, evaluate or reproduce table-4.2 found"
-        )
-    data_path, same, trials, report = _read_data(results, folder, data, (drop_first, drop_last))
+    results, skipped = _results(folder)
+    cutoffs, given = (drop_first, drop_last), (trials, read_report)
+    data_path, same, trials, report = _read_data(results, folder, data, cutoffs, given)
     root = (data_path if data_path.is_dir() else data_path.parent).as_posix()
     fits = fitted_models(same)
     if advance is not None and hasattr(advance, "set_total"):
@@ -388,7 +401,7 @@ def collect(
         "title": f"pmirl study: {folder.resolve().name}",
         "folder": str(folder),
         "data": str(data_path),
-        "read_report": report.summary(),
+        "read_report": report,
         "sources": [{"label": r.label, "kind": r.kind} for r in results],
         "notes": notes,
         "angles_deg": first.actions.angles_deg.tolist(),

@@ -724,7 +724,7 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
         write_json(files["json"], result)
         advance(0, description="writing the study browser (report.html)")
         tick = time.perf_counter()
-        _browser(out, data_dir, settings["seed"])
+        _browser(out, data_dir, settings["seed"], config, (trials, data_info["read_report"]))
         # the page read the results before its own time was known: add it to them now
         timings["study_page"] = time.perf_counter() - tick
         timings["total"] = result["wall_time_s"] = time.perf_counter() - start
@@ -734,11 +734,15 @@ def run(config: Config | None, out: Path | str, progress: bool = True) -> Experi
     return ExperimentResult("demo", to_jsonable(result), files)
 
 
-def _browser(out: Path, data_dir: Path, seed: int) -> Path:
-    """The study browser of the demo's results (:func:`pmirl.browser.write_report`)."""
+def _browser(out: Path, data_dir: Path, seed: int, config: Config, read: tuple) -> Path:
+    """The study browser of the demo's results (:func:`pmirl.browser.write_report`), given
+    the demo's trials and read report ``read`` where they are every trial of the data (the
+    page would read the same again), not a selection of subjects or tasks."""
     from pmirl.browser import write_report
 
-    return write_report(out, data=data_dir, seed=seed)
+    whole = config.subjects is None and config.tasks is None
+    given = {"trials": read[0], "read_report": read[1]} if whole else {}
+    return write_report(out, data=data_dir, seed=seed, **given)
 
 
 def _count(n: int, word: str) -> str:
