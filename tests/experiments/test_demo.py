@@ -96,10 +96,20 @@ def test_the_page_reads_the_data_as_the_demo_did_and_shows_figure_4_5s_walks(qui
     assert f"agents' walks: {2 * n} of {2 * n} from figure-4.5/figure-4.5-walks.npz" in " ".join(
         content["notes"]
     )
-    # the demo hands the page its trials: the page is the one `pmirl browse` writes
+    # the demo hands the page its trials: the page is the one `pmirl report` writes
     trials, _ = read_trials(out / "data" / "table", drop_first=0, drop_last=0)
     given = collect(out, trials=trials[::-1], read_report=result["data"]["read_report"])
     assert given == content
+    from typer.testing import CliRunner
+
+    from pmirl.cli import app
+
+    page = out / "again.html"
+    done = CliRunner().invoke(app, ["report", str(out), "--out", str(page), "--quiet"])
+    assert done.exit_code == 0, done.output
+    from pmirl.browser.page import render
+
+    assert page.read_text() == render(content)  # read with the recorded cut-offs
 
 
 def test_figure_inputs_follow_the_run_signature():

@@ -150,3 +150,25 @@ def test_fit_decisions_many_takes_one_settings_per_data_set_differing_in_seed_on
         fit_decisions_many(data, None, lbfgs[:1])
     with pytest.raises(ValueError, match="differ only in random_state"):
         fit_decisions_many(data, None, [lbfgs[0], lbfgs[1].replace(l1=0.1)])
+
+
+def test_another_scipys_setulb_falls_back_to_minimize(problems, monkeypatch):
+    """The driver uses scipy's private setulb: where it does not behave as expected, the fits
+    are scipy's minimize one at a time (the same results)."""
+    assert lockstep.driver_works()
+
+    def changed(*args):
+        raise TypeError("setulb() takes 18 arguments")
+
+    check = lockstep.driver_works
+    monkeypatch.setattr(lockstep._lbfgsb, "setulb", changed)
+    check.cache_clear()
+    try:
+        assert not check()
+        monkeypatch.undo()  # minimize itself needs the real setulb
+        monkeypatch.setattr(lockstep, "driver_works", lambda: False)
+        got = fit_lbfgs_many(problems[:2], n_starts=2, random_state=[0, 1])
+    finally:
+        check.cache_clear()
+    for a, o, s in zip(got, problems[:2], (0, 1), strict=True):
+        _same(a, fit_lbfgs(o, n_starts=2, random_state=s))

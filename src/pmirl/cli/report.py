@@ -8,10 +8,6 @@ from typing import Annotated
 import typer
 
 from pmirl.cli._common import (
-    CUTOFF_END,
-    CUTOFF_START,
-    CutoffEnd,
-    CutoffStart,
     Force,
     Quiet,
     Seed,
@@ -34,8 +30,24 @@ def report_command(
         Path | None,
         typer.Option("--data", help="The data the results were computed from, if not recorded."),
     ] = None,
-    cutoff_start: CutoffStart = CUTOFF_START,
-    cutoff_end: CutoffEnd = CUTOFF_END,
+    cutoff_start: Annotated[
+        int | None,
+        typer.Option(
+            "--cutoff-start",
+            min=0,
+            help="Samples dropped at the start of each trial (default: what the results "
+            "record, else the thesis's 5).",
+        ),
+    ] = None,
+    cutoff_end: Annotated[
+        int | None,
+        typer.Option(
+            "--cutoff-end",
+            min=0,
+            help="Samples dropped at the end of each trial (default: what the results record, "
+            "else the thesis's 15).",
+        ),
+    ] = None,
     out: Annotated[
         Path | None, typer.Option("--out", help="The page to write (default DIR/report.html).")
     ] = None,

@@ -26,6 +26,7 @@ for the slowest inside the compiled loop, and on a CPU it was slower than scipy 
 
 from __future__ import annotations
 
+import functools
 import time
 import weakref
 from collections import defaultdict
@@ -38,7 +39,7 @@ from scipy.optimize import _lbfgsb
 from scipy.optimize._lbfgsb_py import status_messages, task_messages
 
 from pmirl._jax import jax
-from pmirl.fitting.lbfgs import lbfgs_result, objective_starts
+from pmirl.fitting.lbfgs import fit_lbfgs, lbfgs_result, objective_starts
 from pmirl.fitting.result import FitResult
 from pmirl.fitting.stack import seeds_for
 from pmirl.objective import Objective, _flat_value_and_grad
@@ -173,6 +174,36 @@ class _Run:
         )  # fmt: skip
 
 
+@functools.cache
+def driver_works() -> bool:
+    """Whether scipy's ``setulb`` takes the calls of :class:`_Run` and gives scipy's answer
+    (a private interface: another scipy may change it; then :func:`fit_lbfgs_many` uses
+    ``scipy.optimize.minimize``). Checked once, on a two-parameter quadratic."""
+    from scipy.optimize import minimize
+
+    class Quadratic:
+        model = type("M", (), {"unit_cube": (np.zeros(2), np.ones(2))})()
+        n_evaluations = 0
+
+    target = np.array([0.3, 0.8])
+    run = _Run(Quadratic(), np.array([0.9, 0.1]), 100, 1e-12)
+    try:
+        while (x := run.advance()) is not None:
+            d = x - target
+            run.answer(np.concatenate([[-d @ d, 0.0], -2 * d]))
+    except (TypeError, ValueError, AttributeError):
+        return False
+    quadratic = minimize(
+        lambda x: ((x - target) @ (x - target), 2 * (x - target)),
+        [0.9, 0.1],
+        jac=True,
+        method="L-BFGS-B",
+        bounds=[(0.0, 1.0)] * 2,
+        options={"ftol": 1e-12, "gtol": 1e-9},
+    )
+    return bool(np.array_equal(run.x, quadratic.x) and run.evaluations == quadratic.nfev)
+
+
 def run_lockstep(runs: Sequence[_Run]) -> None:
     """Drive ``runs`` to their end together: each round, every run steps to its next request
     and all requests are evaluated by :func:`evaluate_requests`."""
@@ -211,6 +242,11 @@ def fit_lbfgs_many(
     """
     seeds = seeds_for(random_state, len(objectives))
     x0 = [None] * len(objectives) if x0 is None else list(x0)
+    if not driver_works():  # another scipy's setulb: scipy's minimize, one fit at a time
+        return [
+            fit_lbfgs(o, x, n_starts, max_iterations, tol, seed)
+            for o, x, seed in zip(objectives, x0, seeds, strict=True)
+        ]
     started = time.perf_counter()
     before = [o.n_evaluations for o in objectives]
     runs = [
