@@ -478,16 +478,16 @@ def _fit_trials(config: Config, trials, seeds, advance) -> tuple[list[dict], lis
     :data:`TRIAL_BLOCK` trials are work units (:func:`pmirl.parallel.map_units`)."""
     units = _blocks([(t, config, s) for t, s in zip(trials, seeds, strict=False)], TRIAL_BLOCK)
     steps = {k: len(v) for k, v in units.items()}
-    done = [r for rows in map_units(_trials_unit, units, advance=advance, steps=steps).values()
-            for r in rows]  # fmt: skip
+    blocks = map_units(_trials_unit, units, advance=advance, steps=steps)
+    done = [row for rows in blocks.values() for row in rows]
     return [r for r in done if "reason" not in r], [r for r in done if "reason" in r]
 
 
 def _fit_subjects(config: Config, trials, subjects, seeds, advance) -> dict:
     """Every subject's fit on all its trials of the task (blocks of :data:`SUBJECT_BLOCK`
     subjects are work units)."""
-    items = [([t for t in trials if t.subject == s], config, seed) for s, seed in zip(
-        subjects, seeds, strict=True)]  # fmt: skip
+    pairs = zip(subjects, seeds, strict=True)
+    items = [([t for t in trials if t.subject == s], config, seed) for s, seed in pairs]
     units = _blocks(items, SUBJECT_BLOCK)
     steps = {k: len(v) for k, v in units.items()}
     done = map_units(_subjects_unit, units, advance=advance, steps=steps)
