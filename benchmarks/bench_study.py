@@ -8,6 +8,8 @@ each with its own training weights (the folds x subjects of a study). All measur
   CMA-ES: pycma);
 - *batched*: :func:`pmirl.fitting.batched.fit_all`, one compiled, vectorised L-BFGS (or the
   compiled CMA-ES of :mod:`pmirl.fitting.batched_cmaes`);
+- *lockstep* (L-BFGS): :func:`pmirl.fitting.fit_many`, scipy's L-BFGS-B for every fit driven
+  together, the evaluations batched (:mod:`pmirl.fitting.lockstep`);
 - *Dask, N workers*: :func:`pmirl.parallel.map_units` of the serial fits on a local cluster
   of N single-threaded worker processes (each worker compiles once, in a warm-up unit that is
   not timed).
@@ -26,7 +28,7 @@ import time
 import numpy as np
 
 from pmirl.features import Demonstrations, Features
-from pmirl.fitting import fit
+from pmirl.fitting import fit, fit_many
 from pmirl.fitting.batched import fit_all
 from pmirl.model import ModularModel
 from pmirl.modules import Module
@@ -72,6 +74,14 @@ def batched(demos, weights, seeds, method):
     )
 
 
+def lockstep(demos, weights, seeds, method):
+    objectives = [Objective(MODEL, demos, weights=w) for w in weights]
+    return fit_many(
+        MODEL, [demos] * len(weights), method, random_state=seeds, objectives=objectives,
+        **OPTIONS[method],
+    )  # fmt: skip
+
+
 def timed(fn):
     start = time.perf_counter()
     out = fn()
@@ -107,6 +117,11 @@ def main() -> None:
     gap = max(
         abs(a.log_likelihood - b.log_likelihood) for a, b in zip(together, reference, strict=True)
     )
+    lockstep(demos, weights, seeds, method)  # compile
+    driven, t_lockstep = timed(lambda: lockstep(demos, weights, seeds, method))
+    lockstep_gap = max(
+        abs(a.log_likelihood - b.log_likelihood) for a, b in zip(driven, reference, strict=True)
+    )
     jobs = {
         i: FitJob(MODEL, demos, method=method, weights=w, options=OPTIONS[method])
         for i, w in enumerate(weights)
@@ -114,13 +129,14 @@ def main() -> None:
     rates = {n: dask_rate(jobs, n) for n in args.workers}
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     print(
-        f"{args.fits} {method} fits of {args.decisions} decisions; batched vs serial: "
-        f"max |delta LL| = {gap:.2e}"
+        f"{args.fits} {method} fits of {args.decisions} decisions; max |delta LL| against "
+        f"serial: batched {gap:.2e}, lockstep {lockstep_gap:.2e}"
     )
     print(f"{'how':>22} | {'fits/s':>8} | vs serial")
     rows = [
         ("serial, in process", args.fits / t_serial),
         ("batched, in process", args.fits / t_batched),
+        ("lockstep, in process", args.fits / t_lockstep),
     ]
     rows += [(f"Dask, {n} worker(s)", rate) for n, rate in rates.items()]
     for name, rate in rows:
