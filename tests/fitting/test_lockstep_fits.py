@@ -172,3 +172,12 @@ def test_another_scipys_setulb_falls_back_to_minimize(problems, monkeypatch):
         check.cache_clear()
     for a, o, s in zip(got, problems[:2], (0, 1), strict=True):
         _same(a, fit_lbfgs(o, n_starts=2, random_state=s))
+
+
+def test_large_objectives_are_fitted_one_at_a_time(problems):
+    """Above LARGEST elements a fit is fit_lbfgs's own (bit for bit), beside batched ones."""
+    big = Objective(problems[0].model, random_problem(np.random.default_rng(9), 600)[0])
+    assert not lockstep._small(big) and lockstep._small(problems[1])
+    got = fit_lbfgs_many([big, problems[1]], n_starts=2, random_state=[4, 5])
+    _same(got[0], fit_lbfgs(big, n_starts=2, random_state=4))
+    _same(got[1], fit_lbfgs_many([problems[1]], n_starts=2, random_state=[5])[0])

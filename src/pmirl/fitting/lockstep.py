@@ -49,6 +49,13 @@ CHUNK = 8
 request): fixed, so that a fit's numbers do not depend on how many requests came together. On
 the 2-core machine a call of 8 rows of ~100 decisions cost ~260 us, against 8 x 110 us one at a
 time."""
+LARGEST = 8192
+"""Objectives whose data hold more elements than this (``Objective.data``'s distances) are
+fitted one at a time (:func:`pmirl.fitting.lbfgs.fit_lbfgs`): there the work dominates the
+call, and the vmapped program is slower per row than the single one. Measured on the 2-core
+machine (`benchmarks/bench_study.py`, Figure 4.7): 2,700 to 3,800 elements (~100 decisions)
+2.1 to 9.1 times the fits per second; 16,000 (a subject's ~700 decisions) 0.8 times; 61,000
+(2,000 decisions) 0.86 times."""
 MAXCOR, MAXLS, MAXFUN = 10, 20, 15000
 """scipy's L-BFGS-B defaults (``maxcor``, ``maxls``, ``maxfun``), as :func:`fit_lbfgs` runs it."""
 _FG, _NEW_X = 3, 1  # setulb's task codes: wants f and g at x; a new iterate
@@ -236,26 +243,32 @@ def fit_lbfgs_many(
         n_starts, max_iterations, tol: as :func:`fit_lbfgs`.
         random_state: the start points' seed, one for all or one per objective.
 
+    Objectives larger than :data:`LARGEST` are fitted one at a time by :func:`fit_lbfgs`
+    itself (decided per objective, so a fit's numbers still do not depend on its companions).
+
     Returns:
         One :class:`FitResult` per objective, in order (``wall_time``: the batch's wall time
         shared equally).
     """
     seeds = seeds_for(random_state, len(objectives))
     x0 = [None] * len(objectives) if x0 is None else list(x0)
-    if not driver_works():  # another scipy's setulb: scipy's minimize, one fit at a time
-        return [
-            fit_lbfgs(o, x, n_starts, max_iterations, tol, seed)
-            for o, x, seed in zip(objectives, x0, seeds, strict=True)
-        ]
+    together = [i for i, o in enumerate(objectives) if driver_works() and _small(o)]
+    out: list[Any] = [None] * len(objectives)
+    for i in sorted(set(range(len(objectives))) - set(together)):  # large: one at a time
+        out[i] = fit_lbfgs(objectives[i], x0[i], n_starts, max_iterations, tol, seeds[i])
     started = time.perf_counter()
-    before = [o.n_evaluations for o in objectives]
-    runs = [
-        [_Run(o, s, max_iterations, tol) for s in objective_starts(o, n_starts, seed, x)]
-        for o, seed, x in zip(objectives, seeds, x0, strict=True)
-    ]
+    before = [objectives[i].n_evaluations for i in together]
+    runs = []
+    for i in together:
+        starts = objective_starts(objectives[i], n_starts, seeds[i], x0[i])
+        runs.append([_Run(objectives[i], s, max_iterations, tol) for s in starts])
     run_lockstep([run for own in runs for run in own])
-    wall = (time.perf_counter() - started) / max(len(objectives), 1)
-    return [
-        lbfgs_result(o, [run.result() for run in own], n, started, wall)
-        for o, own, n in zip(objectives, runs, before, strict=True)
-    ]
+    wall = (time.perf_counter() - started) / max(len(together), 1)
+    for i, own, n in zip(together, runs, before, strict=True):
+        out[i] = lbfgs_result(objectives[i], [run.result() for run in own], n, started, wall)
+    return out
+
+
+def _small(objective: Objective) -> bool:
+    """Whether the objective's distances hold at most :data:`LARGEST` elements."""
+    return sum(np.size(a) for a in jax.tree_util.tree_leaves(objective.data[0])) <= LARGEST
