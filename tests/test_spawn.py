@@ -119,3 +119,13 @@ def test_a_prestarted_process_preloads_and_takes_one_call():
     with Prestarted() as unused:
         child = unused._process
     assert child.wait(timeout=30) != 0  # killed, not left waiting for a call
+
+
+def test_an_unpicklable_call_is_raised_here_and_its_process_ended():
+    from pmirl._spawn import Prestarted
+
+    with Prestarted() as process:
+        child = process._process
+        with pytest.raises(Exception, match="pickle"):
+            process.call(os.getpid, lambda: None)
+    assert child.wait(timeout=30) != 0

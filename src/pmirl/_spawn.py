@@ -57,7 +57,8 @@ def spawned(fn: Callable, *args, progress: Callable[[int], None] | None = None) 
     :func:`report_progress`; an exception of ``progress`` is what ``result()`` raises (after
     the process has ended).
     """
-    return Prestarted().call(fn, *args, progress=progress)
+    with Prestarted() as process:  # ended here if the call cannot be sent (unpicklable)
+        return process.call(fn, *args, progress=progress)
 
 
 class Prestarted:
@@ -103,9 +104,9 @@ class Prestarted:
         if self._process is None:
             future.set_exception(SpawnError(f"could not start {sys.executable}: {self._error}"))
             return future
+        payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
         process, self._process = self._process, None
         future._process = process
-        payload = pickle.dumps((fn, args), protocol=pickle.HIGHEST_PROTOCOL)
         Thread(target=_wait, args=(process, payload, fn, progress, future), daemon=True).start()
         return future
 
