@@ -26,7 +26,7 @@ import numpy as np
 from pmirl.browser import tables
 from pmirl.browser.predict import trial_predictions
 from pmirl.browser.settings import model_from_settings, navigation_config, theta_of
-from pmirl.browser.sources import SKIP_FOLDERS, ResultFile, find_results, resolve_data
+from pmirl.browser.sources import ResultFile, find_results, output_files, resolve_data
 from pmirl.browser.walks import trial_walks
 from pmirl.data.io import read_trials
 from pmirl.data.trial import Trial
@@ -230,10 +230,8 @@ def stored_walks(folder: Path) -> tuple[dict, list[str], list[str]]:
     not be read)``."""
     walks: dict = {}
     files, notes = [], []
-    for path in sorted(folder.rglob("*-walks.npz")):
+    for path in output_files(folder, "*-walks.npz"):
         rel = path.relative_to(folder)
-        if rel.parts[0] in SKIP_FOLDERS and len(rel.parts) > 1:
-            continue
         try:
             walks.update(load_walks(path))
         except ValueError as error:
@@ -279,10 +277,8 @@ def figure_entries(folder: Path, budget: int = FIGURE_BUDGET_BYTES) -> tuple[lis
     """The PNG figures under ``folder`` (not under its data folders), base64, within
     ``budget`` bytes; and the notes on those left out."""
     out, notes, used = [], [], 0
-    for path in sorted(folder.rglob("*.png")):
+    for path in output_files(folder, "*.png"):
         rel = path.relative_to(folder)
-        if rel.parts[0] in SKIP_FOLDERS and len(rel.parts) > 1:
-            continue
         size = path.stat().st_size
         if used + size > budget:
             notes.append(f"{rel.as_posix()}: not embedded ({size} bytes; figure budget {budget})")

@@ -166,9 +166,11 @@ def parse_result(path: Path, label: str, content: dict, kind: str) -> ResultFile
     )
 
 
-def _json_files(folder: Path) -> list[Path]:
+def output_files(folder: Path, pattern: str) -> list[Path]:
+    """The files of ``folder`` matching ``pattern`` (any depth, sorted), but for those under
+    its data folders (:data:`SKIP_FOLDERS`): the results, figures and stored walks."""
     out = []
-    for path in sorted(folder.rglob("*.json")):
+    for path in sorted(folder.rglob(pattern)):
         parts = path.relative_to(folder).parts
         if parts and parts[0] in SKIP_FOLDERS and len(parts) > 1:
             continue
@@ -187,7 +189,7 @@ def find_results(folder: str | Path) -> tuple[list[ResultFile], list[str]]:
     if not folder.is_dir():
         raise ValueError(f"{folder}: not a folder (give the output folder of a pmirl command)")
     found, skipped = [], []
-    for path in _json_files(folder):
+    for path in output_files(folder, "*.json"):
         label = path.relative_to(folder).as_posix()
         try:
             content = json.loads(path.read_text())

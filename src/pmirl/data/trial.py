@@ -13,6 +13,10 @@ import numpy as np
 
 OBJECT_KINDS = ("target", "obstacle", "path")
 DEFAULT_CUTOFFS = (5, 15)
+"""Samples dropped at the start and at the end of each trial, ``(drop_first, drop_last)``, by
+every reader unless told otherwise: the thesis's 5 and 15 (Section 4.2), where the subject sets
+off and slows down at the end point. An analysis setting, the same for every file format
+(:mod:`pmirl.data.cutoffs`)."""
 ARRAY_FIELDS = (
     "t",
     "position",
@@ -27,10 +31,6 @@ ARRAY_FIELDS = (
     "obstacle_radius",
 )
 """The fields of :class:`Trial` that hold arrays (or None): its samples and its scene."""
-"""Samples dropped at the start and at the end of each trial, ``(drop_first, drop_last)``, by
-every reader unless told otherwise: the thesis's 5 and 15 (Section 4.2), where the subject sets
-off and slows down at the end point. An analysis setting, the same for every file format
-(:mod:`pmirl.data.cutoffs`)."""
 
 
 @dataclass(frozen=True)
