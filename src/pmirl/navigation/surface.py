@@ -96,10 +96,12 @@ def ray_derivatives(
     Computed by one compiled JAX function (:func:`_ray`, fused: no ``[P, N, A]`` array is
     kept; with NumPy each of a dozen such temporaries of a 128-vector chunk on a 22-subject
     task took 200 MB, and the figure was 24 times slower), over blocks of
-    :data:`RAY_BLOCK` decisions at a time (the block's temporaries stay in the cache: twice as
-    fast as the whole ``[P, N, A]`` at once on 128 vectors x 14,000 decisions, the sums equal
-    to 1e-15 relative). The vectors are padded to a power of two (at least 8), so a task
-    compiles a handful of shapes.
+    :data:`RAY_BLOCK` decisions at a time, the decisions on the last (contiguous) axis
+    (``[M, A, B]``): the sums over the 7 actions are then element-wise operations on
+    vectors of decisions. On 256 vectors x 13,755 decisions this took 140 to 170 ms against
+    250 to 350 ms for the decisions-first layout (``[B, A, M]``, reductions over a 7-long
+    innermost axis), the sums equal to 1e-15 relative (2026-12-17). The vectors are padded
+    to a power of two (at least 8), so a task compiles a handful of shapes.
     """
     weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
     eta = np.broadcast_to(np.asarray(eta, dtype=np.float64), (weights.shape[0],))
@@ -115,20 +117,24 @@ def ray_derivatives(
     return tuple(np.asarray(o)[:size] for o in out)  # type: ignore[return-value]
 
 
-RAY_BLOCK = 1024
-"""Decisions per block of :func:`_ray` (256 to 2048 were within 10% of each other)."""
+RAY_BLOCK = 512
+"""Decisions per block of :func:`_ray` (64 to 512 were within 20% of each other, 2048 twice
+as slow: the block's ``[P, A, B]`` temporaries must stay in the cache)."""
 
 
-def _ray_terms(phi, actions, weights, eta, mask):
-    """The three sums of :func:`ray_derivatives` over one block (``mask``: real decisions)."""
-    q = (phi[None] * weights[:, None, None, :]).sum(axis=-1)  # [P, B, A], fused
+def _ray_terms(phi, chosen_phi, weights, eta, mask):
+    """The three sums of :func:`ray_derivatives` over one block: ``phi [M, A, B]``, the chosen
+    actions' ``chosen_phi [M, B]``, ``mask [B]`` (real decisions). One exponential per
+    action: the policy is ``e / sum e`` with ``e = exp(z - max z)``."""
+    q = (weights[:, :, None, None] * phi[None]).sum(axis=1)  # [P, A, B], fused
     z = eta[:, None, None] * q
-    top = z.max(axis=2, keepdims=True)
-    lse = jnp.log(jnp.exp(z - top).sum(axis=2)) + top[..., 0]
-    p = jnp.exp(z - lse[..., None])
-    chosen = jnp.take_along_axis(q, actions[None, :, None], axis=2)[..., 0]
-    mean = (p * q).sum(axis=2)
-    var = (p * (q - mean[..., None]) ** 2).sum(axis=2)
+    top = z.max(axis=1, keepdims=True)
+    e = jnp.exp(z - top)
+    total = e.sum(axis=1)
+    lse = jnp.log(total) + top[:, 0]
+    chosen = weights @ chosen_phi  # [P, B]
+    mean = (e * q).sum(axis=1) / total
+    var = (e * (q - mean[:, None]) ** 2).sum(axis=1) / total
     return (
         ((eta[:, None] * chosen - lse) * mask).sum(axis=1),
         ((chosen - mean) * mask).sum(axis=1),
@@ -139,24 +145,24 @@ def _ray_terms(phi, actions, weights, eta, mask):
 @jax.jit
 def _ray(phi, actions, weights, eta):
     """:func:`ray_derivatives` of ``weights [P, M]`` and ``eta [P]`` (no padding of the
-    vectors): the decisions padded to whole blocks (masked) and summed block by block."""
-    n = phi.shape[0]
+    vectors): the decisions padded to whole blocks (masked), laid out ``[block, M, A, B]``
+    and summed block by block."""
+    n, _, m = phi.shape
     blocks = max(1, -(-n // RAY_BLOCK))
     pad = blocks * RAY_BLOCK - n
     mask = jnp.concatenate([jnp.ones(n), jnp.zeros(pad)]).reshape(blocks, RAY_BLOCK)
+    chosen = jnp.take_along_axis(phi, actions[:, None, None], axis=1)[:, 0]  # [N, M]
     phi = jnp.concatenate([phi, jnp.zeros((pad, *phi.shape[1:]))])
-    actions = jnp.concatenate([actions, jnp.zeros(pad, actions.dtype)])
+    chosen = jnp.concatenate([chosen, jnp.zeros((pad, m))])
+    phi = phi.reshape(blocks, RAY_BLOCK, *phi.shape[1:]).transpose(0, 3, 2, 1)
+    chosen = chosen.reshape(blocks, RAY_BLOCK, m).transpose(0, 2, 1)
 
-    def add(total, block):
+    def step(total, block):
         sums = _ray_terms(block[0], block[1], weights, eta, block[2])
-        return tuple(t + b for t, b in zip(total, sums, strict=True))
+        return tuple(t + b for t, b in zip(total, sums, strict=True)), None
 
     zero = jnp.zeros(weights.shape[0])
-    total, _ = jax.lax.scan(
-        lambda carry, block: (add(carry, block), None),
-        (zero, zero, zero),
-        (phi.reshape(blocks, RAY_BLOCK, *phi.shape[1:]), actions.reshape(blocks, -1), mask),
-    )
+    total, _ = jax.lax.scan(step, (zero, zero, zero), (phi, chosen, mask))
     return total
 
 
