@@ -181,11 +181,14 @@ def trial_log_likelihood(model: ModularModel, thetas, arrays: Arrays, n_trials: 
 
 
 def trial_log_likelihood_draws(
-    model: ModularModel, thetas: np.ndarray, arrays: Arrays, n_trials: int, batch: int = 256
+    model: ModularModel, thetas: np.ndarray, arrays: Arrays, n_trials: int, batch: int = 4
 ) -> np.ndarray:
     """``[..., T]`` per-trial log likelihood of many draws ``thetas [..., S, D]``.
 
-    Evaluated in batches of ``batch`` draws (one compilation, bounded memory).
+    Evaluated in batches of ``batch`` draws (one compilation, bounded memory). Small batches
+    keep each batch's ``[batch, N, A, K]`` temporaries in the cache: 200 draws of a 22-subject
+    task (13,755 decisions) took 0.7 to 1.0 s in batches of 1 to 8 against 1.8 s in batches of
+    256 (one core, 2026-12-17).
     """
     thetas = np.asarray(thetas, dtype=np.float64)
     lead = thetas.shape[:-2]
