@@ -121,6 +121,19 @@ def test_a_prestarted_process_preloads_and_takes_one_call():
     assert child.wait(timeout=30) != 0  # killed, not left waiting for a call
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="no CPU affinity here")
+def test_a_one_core_process_is_bound_to_one_core_before_numpy_and_jax_start():
+    """``one_core=True``: the process may use one core (the caller's last), and so may every
+    thread it starts; without it, the caller's cores."""
+    from pmirl._spawn import Prestarted
+
+    mine = os.sched_getaffinity(0)
+    with Prestarted(("pmirl.fitting",), one_core=True) as process:
+        assert process.call(os.sched_getaffinity, 0).result(timeout=120) == {max(mine)}
+    with Prestarted(()) as process:
+        assert process.call(os.sched_getaffinity, 0).result(timeout=120) == mine
+
+
 def test_an_unpicklable_call_is_raised_here_and_its_process_ended():
     from pmirl._spawn import Prestarted
 

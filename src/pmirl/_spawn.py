@@ -13,6 +13,13 @@ guard is safe; ``fork`` is unsafe once JAX has started its threads. The process 
 environment (``PMIRL_JAX_CACHE`` and the like) and the standard error stream, and imports this
 ``pmirl``; what the function prints goes to standard error. It exits when the caller's process
 ends.
+
+A process started with ``one_core=True`` is bound to one core (the last its caller may use)
+before it imports anything: XLA and OpenBLAS then start one thread each. Where the machine is
+busy with other work anyway (the demo's lanes), a computation runs with less CPU time so than
+on threads that wait for each other (the demo's hierarchical fit: 26.5 against 40.2 CPU
+seconds, 26.5 against 30.4 s, on the 2-core machine, 2026-12-17), and its numbers do not
+depend on how many cores the machine has (XLA splits its reductions by its thread count).
 """
 
 from __future__ import annotations
@@ -65,16 +72,17 @@ class Prestarted:
     """A process started now, for one call later (:meth:`call`): its interpreter starts and
     imports ``preload`` (module names) while this process does other work, so the call does
     not wait for them (importing pmirl, JAX and NumPyro takes ~3 s). :meth:`stop` (or leaving
-    its ``with`` block) ends it if it was not given a call."""
+    its ``with`` block) ends it if it was not given a call. ``one_core``: the process is bound
+    to one core (module docstring)."""
 
-    def __init__(self, preload: tuple[str, ...] = ()) -> None:
+    def __init__(self, preload: tuple[str, ...] = (), one_core: bool = False) -> None:
         self._error: OSError | None = None
         self._process: subprocess.Popen | None = None
         self._used = False
         try:
             self._process = subprocess.Popen(
                 [sys.executable, "-c", _BOOT, str(Path(__file__).resolve().parent.parent)]
-                + [",".join(preload)],
+                + [",".join(preload), "1" if one_core else ""],
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
             )
@@ -173,7 +181,12 @@ def report_progress(n: int = 1) -> None:
 
 
 _BOOT = (
-    "import sys, importlib\n"
+    "import os, sys, importlib\n"
+    "if sys.argv[3] and hasattr(os, 'sched_setaffinity'):\n"
+    "    try:\n"
+    "        os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})\n"
+    "    except OSError:\n"
+    "        pass\n"
     "if sys.argv[1] not in sys.path:\n"
     "    sys.path.insert(0, sys.argv[1])\n"
     "from pmirl._spawn import _serve\n"
@@ -181,10 +194,13 @@ _BOOT = (
     "    importlib.import_module(name)\n"
     "_serve()\n"
 )
-"""The child's program: this ``pmirl``'s folder (``argv[1]``) on its path where it is not
+"""The child's program: bound to the last core it may use where ``argv[3]`` is not empty
+(``one_core``: first, since importing pmirl imports NumPy and JAX, whose thread pools count
+the cores they may use), this ``pmirl``'s folder (``argv[1]``) on its path where it is not
 already (a source tree the caller put on ``sys.path``, say; an installed pmirl is found as
 usual, so site-packages never moves before the standard library), the modules to preload
-(``argv[2]``, comma-separated), then :func:`_serve`."""
+(``argv[2]``, comma-separated), then :func:`_serve`. A system that cannot bind it leaves it
+unbound."""
 
 
 def _orphaned(parent: int, interval_s: float = 1.0) -> None:

@@ -509,14 +509,21 @@ class _Lanes:
     1. the pooled fits and their evaluation, then the figures drawn from those fits
        (:data:`FIGURES`);
     2. the figures that fit on their own: :data:`OTHER_FIGURES`;
-    3. the hierarchical fit, in a process of its own (``process``, started with the demo,
-       :class:`pmirl._spawn.Prestarted`: its imports overlap the reading of the data).
+    3. the hierarchical fit, in a process of its own bound to one core (``process``, started
+       with the demo, :class:`pmirl._spawn.Prestarted`: its imports overlap the reading of
+       the data; ``PMIRL_THREADS=1``: the fit runs there first, and the demo waits for it).
 
     Each step has its own seeds and no step reads another's results across the lanes, so the
-    results do not depend on where they run (tested). Lanes 1 and 2 share this process in two
-    threads (:func:`pmirl.fitting.pool.thread_map`): XLA runs without Python's lock, so one
-    lane's compilations and fits overlap the other's Python (the walks, the plots); they run
-    in threads only with L-BFGS (CMA-ES with restarts reseeds NumPy's global generator).
+    results do not depend on where they run (tested). The hierarchical fit always runs in its
+    one-core process (XLA sums in an order that depends on its thread count, and NUTS's trees
+    follow the last digits: the posterior would otherwise differ between ``PMIRL_THREADS=1``
+    and 2, and between machines). On one core it also takes less CPU time while the lanes keep
+    the other cores busy (26.5 against 40.2 CPU seconds on the 22-subject study, 2 cores).
+
+    Lanes 1 and 2 share this process in two threads (:func:`pmirl.fitting.pool.thread_map`):
+    XLA runs without Python's lock, so one lane's compilations and fits overlap the other's
+    Python (the walks, the plots); they run in threads only with L-BFGS (CMA-ES with restarts
+    reseeds NumPy's global generator).
     """
 
     settings: dict
@@ -572,7 +579,9 @@ class _Lanes:
                 hierarchical = future.result()
             except SpawnError as error:  # the process died: fit here instead
                 warnings.warn(
-                    f"{error}; running the hierarchical fit in this process", stacklevel=2
+                    f"{error}; running the hierarchical fit in this process (on this "
+                    "process's XLA threads: its draws may differ from the one-core process's)",
+                    stacklevel=2,
                 )
                 return self.hierarchical()
             return hierarchical, {"hierarchical": time.perf_counter() - tick}
@@ -583,16 +592,16 @@ class _Lanes:
         """The lanes: ``(fitted, figures, hierarchical, timings)``.
 
         Lanes 1 and 2 run in two threads (one after the other with CMA-ES, which reseeds
-        NumPy's global generator). On several cores the hierarchical fit (mostly Python:
-        NumPyro traces its sampler, and the threads would share one interpreter lock) runs in
-        a process of its own beside them. ``PMIRL_THREADS=1`` runs everything one after the
-        other. The results are the same (tested).
+        NumPy's global generator). The hierarchical fit runs in its process beside them
+        (``PMIRL_THREADS=1``: before them, waited for). The results are the same (tested).
         """
         threads = None if self.settings["method"] == "lbfgs" else 1
         fits = skip_reason(self.truth, self.settings["quick"]) is None
-        future, wait = (None, None)
+        future, wait, third = None, None, None
         if fits and self.process is not None:
             future, wait = self.spawned_hierarchical()
+            if default_threads() < 2:  # one thing at a time
+                future, third = None, wait()
         elif self.process is not None:
             self.process.stop()
         try:
@@ -601,7 +610,8 @@ class _Lanes:
             if future is not None:  # the demo fails: its hierarchical process is not needed
                 future.stop()
             raise
-        third = self.hierarchical() if wait is None else wait()
+        if third is None:
+            third = self.hierarchical() if wait is None else wait()
         figures = {**first[1], **second[0]}
         return first[0], figures, third[0], {**first[2], **second[1], **third[1]}
 
@@ -611,16 +621,14 @@ HIERARCHICAL_MODULES = ("pmirl.population.demo_fit", "pmirl.population.study", "
 
 
 def _hierarchical_process(config: Config, settings: dict):
-    """The process of the hierarchical fit, started now (its imports, ~3 s, overlap the
-    reading of the data), where the fit will run in a process: on several threads, when
-    :func:`pmirl.population.demo_fit.skip_reason` will not skip it. A context: the process,
-    or None (``nullcontext``); leaving it ends a process never given the fit."""
-    if default_threads() < 2:
-        return contextlib.nullcontext()
+    """The one-core process of the hierarchical fit (:class:`_Lanes`), started now (its
+    imports, ~3 s, overlap the reading of the data) when
+    :func:`pmirl.population.demo_fit.skip_reason` will not skip the fit. A context: the
+    process, or None (``nullcontext``); leaving it ends a process never given the fit."""
     truth = {} if config.data is None else _given_data(config.data)[1]
     if skip_reason(truth, settings["quick"]) is not None:
         return contextlib.nullcontext()
-    return Prestarted(HIERARCHICAL_MODULES)
+    return Prestarted(HIERARCHICAL_MODULES, one_core=True)
 
 
 def _n_steps(settings, trials, folds, fields, model) -> int:

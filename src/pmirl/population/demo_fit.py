@@ -18,11 +18,13 @@ from pmirl.report import fmt
 
 DEMO_CHAINS, DEMO_WARMUP, DEMO_DRAWS = 2, 100, 100
 """The demo's quick look: 2 chains of 100 warm-up and 100 draws, started from the Laplace warm
-start (dense mass matrix, as ``pmirl infer``). Compilation dominates at this size (NumPyro's NUTS
-program and the objective's gradient: ~11 of ~23 CPU seconds on the shared 2-core machine,
-2026-12-16; 2 x (300 + 300) took ~32, a diagonal mass matrix ~31 through longer trees), so
-fewer draws would save little; the diagnostics are reported, not hidden (R-hat and ESS miss
-their thresholds at this length). ``pmirl infer`` defaults to 4 x (1000 + 1000)."""
+start (dense mass matrix, as ``pmirl infer``), one chain after the other
+(``chain_method="sequential"``). The demo runs it in a process bound to one core
+(:mod:`pmirl.experiments.demo`); there the two chains' NUTS took ~20 s of its ~27 s on the
+22-subject study, 2026-12-17. Vectorised chains step in lockstep until both trees are built,
+so each pays for the deeper one: on two cores 49.7 CPU seconds against 39.3 one after the
+other. The diagnostics are reported, not hidden (R-hat and ESS miss their thresholds at this
+length). ``pmirl infer`` defaults to 4 x (1000 + 1000)."""
 
 
 def bayes_available() -> bool:
@@ -78,6 +80,7 @@ def demo_posterior(
         warmup=DEMO_WARMUP,
         draws=DEMO_DRAWS,
         seed=seed,
+        chain_method="sequential",
     )
     with warnings.catch_warnings():  # the diagnostics are reported in the section instead
         warnings.simplefilter("ignore", DiagnosticsWarning)
