@@ -122,16 +122,31 @@ def test_a_prestarted_process_preloads_and_takes_one_call():
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="no CPU affinity here")
-def test_a_one_core_process_is_bound_to_one_core_before_numpy_and_jax_start():
-    """``one_core=True``: the process may use one core (the caller's last), and so may every
-    thread it starts; without it, the caller's cores."""
+def test_a_one_thread_process_starts_one_blas_thread_and_runs_on_every_core(monkeypatch):
+    """``one_thread=True``: BLAS (and XLA) count one core when they start, and then the
+    process may run on all the caller's cores again; without it BLAS counts them all."""
+    from threadpoolctl import threadpool_info
+
     from pmirl._spawn import Prestarted
 
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)  # the children count the cores (Dask sets some)
+
+    def blas_threads(one_thread: bool) -> list[int]:
+        with Prestarted(("scipy.linalg",), one_thread=one_thread) as process:
+            info = process.call(threadpool_info).result(timeout=120)
+        return [pool["num_threads"] for pool in info if pool["user_api"] == "blas"]
+
+    def cores(one_thread: bool) -> set[int]:
+        with Prestarted((), one_thread=one_thread) as process:
+            return process.call(os.sched_getaffinity, 0).result(timeout=120)
+
     mine = os.sched_getaffinity(0)
-    with Prestarted(("pmirl.fitting",), one_core=True) as process:
-        assert process.call(os.sched_getaffinity, 0).result(timeout=120) == {max(mine)}
-    with Prestarted(()) as process:
-        assert process.call(os.sched_getaffinity, 0).result(timeout=120) == mine
+    assert cores(True) == cores(False) == mine
+    one = blas_threads(True)
+    assert one and all(n == 1 for n in one)
+    if len(mine) > 1:
+        assert max(blas_threads(False)) > 1
 
 
 def test_an_unpicklable_call_is_raised_here_and_its_process_ended():

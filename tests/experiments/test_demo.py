@@ -268,7 +268,7 @@ def test_demo_lanes_give_the_same_results_in_one_or_two_threads(tmp_path, monkey
 
 @pytest.mark.slow
 def test_hierarchical_fit_in_a_process_of_its_own_is_the_same(tmp_path, monkeypatch):
-    """The hierarchical fit runs in a one-core process of its own (pmirl._spawn), beside the
+    """The hierarchical fit runs in a one-thread process of its own (pmirl._spawn), beside the
     lanes on several threads and before them on one: the same section, posterior tables and
     every other number."""
     pytest.importorskip("numpyro")
@@ -302,9 +302,9 @@ def test_a_failing_lane_stops_the_hierarchical_process(tmp_path, monkeypatch):
             Spawned.stopped += 1
 
     class Process:
-        def __init__(self, preload, one_core):
+        def __init__(self, preload, one_thread):
             assert "numpyro" in preload  # imported while the data are read
-            assert one_core  # the fit's numbers do not depend on the machine's cores
+            assert one_thread  # the fit's numbers do not depend on the machine's cores
 
         def call(self, *args, **kwargs):
             return Spawned()

@@ -509,16 +509,17 @@ class _Lanes:
     1. the pooled fits and their evaluation, then the figures drawn from those fits
        (:data:`FIGURES`);
     2. the figures that fit on their own: :data:`OTHER_FIGURES`;
-    3. the hierarchical fit, in a process of its own bound to one core (``process``, started
-       with the demo, :class:`pmirl._spawn.Prestarted`: its imports overlap the reading of
-       the data; ``PMIRL_THREADS=1``: the fit runs there first, and the demo waits for it).
+    3. the hierarchical fit, in a process of its own that computes on one thread
+       (``process``, started with the demo, :class:`pmirl._spawn.Prestarted`: its imports
+       overlap the reading of the data; ``PMIRL_THREADS=1``: the fit runs there first, and
+       the demo waits for it).
 
     Each step has its own seeds and no step reads another's results across the lanes, so the
     results do not depend on where they run (tested). The hierarchical fit always runs in its
-    one-core process (XLA sums in an order that depends on its thread count, and NUTS's trees
+    one-thread process (XLA sums in an order that depends on its thread count, and NUTS's trees
     follow the last digits: the posterior would otherwise differ between ``PMIRL_THREADS=1``
-    and 2, and between machines). On one core it also takes less CPU time while the lanes keep
-    the other cores busy (26.5 against 40.2 CPU seconds on the 22-subject study, 2 cores).
+    and 2, and between machines). On one thread it also takes less CPU time while the lanes
+    keep the other cores busy (~26 against ~40 CPU seconds on the 22-subject study, 2 cores).
 
     Lanes 1 and 2 share this process in two threads (:func:`pmirl.fitting.pool.thread_map`):
     XLA runs without Python's lock, so one lane's compilations and fits overlap the other's
@@ -580,7 +581,7 @@ class _Lanes:
             except SpawnError as error:  # the process died: fit here instead
                 warnings.warn(
                     f"{error}; running the hierarchical fit in this process (on this "
-                    "process's XLA threads: its draws may differ from the one-core process's)",
+                    "process's XLA threads: its draws may differ from the one-thread process's)",
                     stacklevel=2,
                 )
                 return self.hierarchical()
@@ -621,14 +622,14 @@ HIERARCHICAL_MODULES = ("pmirl.population.demo_fit", "pmirl.population.study", "
 
 
 def _hierarchical_process(config: Config, settings: dict):
-    """The one-core process of the hierarchical fit (:class:`_Lanes`), started now (its
+    """The one-thread process of the hierarchical fit (:class:`_Lanes`), started now (its
     imports, ~3 s, overlap the reading of the data) when
     :func:`pmirl.population.demo_fit.skip_reason` will not skip the fit. A context: the
     process, or None (``nullcontext``); leaving it ends a process never given the fit."""
     truth = {} if config.data is None else _given_data(config.data)[1]
     if skip_reason(truth, settings["quick"]) is not None:
         return contextlib.nullcontext()
-    return Prestarted(HIERARCHICAL_MODULES, one_core=True)
+    return Prestarted(HIERARCHICAL_MODULES, one_thread=True)
 
 
 def _n_steps(settings, trials, folds, fields, model) -> int:

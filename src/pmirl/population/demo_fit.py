@@ -19,8 +19,8 @@ from pmirl.report import fmt
 DEMO_CHAINS, DEMO_WARMUP, DEMO_DRAWS = 2, 100, 100
 """The demo's quick look: 2 chains of 100 warm-up and 100 draws, started from the Laplace warm
 start (dense mass matrix, as ``pmirl infer``), one chain after the other
-(``chain_method="sequential"``). The demo runs it in a process bound to one core
-(:mod:`pmirl.experiments.demo`); there the two chains' NUTS took ~20 s of its ~27 s on the
+(``chain_method="sequential"``). The demo runs it in a process that computes on one
+thread (:mod:`pmirl.experiments.demo`); there the two chains' NUTS took ~20 s of its ~27 s on the
 22-subject study, 2026-12-17. Vectorised chains step in lockstep until both trees are built,
 so each pays for the deeper one: on two cores 49.7 CPU seconds against 39.3 one after the
 other. The diagnostics are reported, not hidden (R-hat and ESS miss their thresholds at this
