@@ -14,14 +14,11 @@ environment (``PMIRL_JAX_CACHE`` and the like) and the standard error stream, an
 ``pmirl``; what the function prints goes to standard error. It exits when the caller's process
 ends.
 
-A process started with ``one_thread=True`` computes on one thread: it is bound to one core
-(the last its caller may use) while it imports its modules and starts JAX, so that XLA's and
-OpenBLAS's thread pools count one core, and then every thread of it is unbound again (the
-caller's cores), so that the system can run it wherever a core is free. Where the machine is
-busy with other work anyway (the demo's lanes), a computation takes less CPU time so than on
-threads that wait for each other (the demo's hierarchical fit: ~26 against ~40 CPU seconds
-on the 2-core machine, 2026-12-17), and its numbers do not depend on how many cores the
-machine has (XLA splits its reductions by its thread count).
+A process started with ``one_thread=True`` computes on one thread (:mod:`pmirl._affinity`):
+it is bound to one core (the last its caller may use) while it imports its modules and starts
+JAX, then every thread of it is unbound again. The demo's hierarchical fit took ~26 CPU
+seconds so, against ~40 on two XLA threads beside the demo's other work (2-core machine,
+2026-12-17), and its numbers do not depend on how many cores the machine has.
 """
 
 from __future__ import annotations
@@ -75,7 +72,7 @@ class Prestarted:
     imports ``preload`` (module names) while this process does other work, so the call does
     not wait for them (importing pmirl, JAX and NumPyro takes ~3 s). :meth:`stop` (or leaving
     its ``with`` block) ends it if it was not given a call. ``one_thread``: the process
-    computes on one thread (module docstring, :func:`_unbind`)."""
+    computes on one thread (module docstring, :mod:`pmirl._affinity`)."""
 
     def __init__(self, preload: tuple[str, ...] = (), one_thread: bool = False) -> None:
         self._error: OSError | None = None
@@ -192,35 +189,21 @@ _BOOT = (
     "        cores = None\n"
     "if sys.argv[1] not in sys.path:\n"
     "    sys.path.insert(0, sys.argv[1])\n"
-    "from pmirl._spawn import _serve, _unbind\n"
+    "from pmirl._spawn import _serve\n"
     "for name in filter(None, sys.argv[2].split(',')):\n"
     "    importlib.import_module(name)\n"
     "if sys.argv[3] and cores:\n"
-    "    _unbind(cores)\n"
+    "    from pmirl._affinity import unbind\n"
+    "    unbind(cores)\n"
     "_serve()\n"
 )
 """The child's program. Where ``argv[3]`` is not empty (``one_thread``), it is first bound to
 the last core it may use (importing pmirl imports NumPy and JAX, whose thread pools count the
-cores they may use), and unbound after its imports (:func:`_unbind`; a system that cannot
-bind it leaves it as it is). Then this ``pmirl``'s folder (``argv[1]``) on its path where it
-is not already (a source tree the caller put on ``sys.path``, say; an installed pmirl is found
-as usual, so site-packages never moves before the standard library), the modules to preload
-(``argv[2]``, comma-separated), and :func:`_serve`."""
-
-
-def _unbind(cores: set[int]) -> None:
-    """Start what counts the cores while the process is bound to one (JAX's CPU client and
-    its first computation, SciPy's BLAS), then let every thread of the process run on
-    ``cores`` again: the pools keep their one thread."""
-    import jax
-    import scipy.linalg  # noqa: F401  (SciPy's own OpenBLAS)
-
-    jax.numpy.ones((2, 2)).dot(jax.numpy.ones(2)).block_until_ready()
-    for thread in os.listdir("/proc/self/task"):
-        try:
-            os.sched_setaffinity(int(thread), cores)
-        except OSError:  # a thread that has ended since
-            pass
+cores they may use), and unbound after its imports (:func:`pmirl._affinity.unbind`; a system
+that cannot bind it leaves it as it is). Then this ``pmirl``'s folder (``argv[1]``) on its
+path where it is not already (a source tree the caller put on ``sys.path``, say; an installed
+pmirl is found as usual, so site-packages never moves before the standard library), the
+modules to preload (``argv[2]``, comma-separated), and :func:`_serve`."""
 
 
 def _orphaned(parent: int, interval_s: float = 1.0) -> None:

@@ -214,7 +214,11 @@ def demo(
     The cut-offs apply to --data; the demo's own simulated study is read whole.
     """
     check_output(out, "dir", run.force)
+    from pmirl._affinity import start_jax_on_one_thread
     from pmirl.experiments import demo as demo_module
+
+    # the demo's parallelism is its lanes: XLA's own threads would only wait for each other
+    start_jax_on_one_thread()
 
     config = demo_module.Config(
         data=data, quick=quick, seed=run.seed, drop_first=cutoffs[0], drop_last=cutoffs[1]
