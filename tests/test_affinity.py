@@ -49,15 +49,18 @@ def test_a_process_whose_jax_has_computed_keeps_its_threads():
     assert all(t == result["before"] for t in result["threads"])
 
 
-def test_the_demo_command_starts_jax_on_one_thread_first(monkeypatch, tmp_path):
-    """``pmirl demo`` starts JAX on one thread before the demo runs (its lanes are its
-    parallelism)."""
+@pytest.mark.parametrize("cores", [2, 3, 16])
+def test_the_demo_command_starts_jax_on_one_thread_first_on_few_cores(monkeypatch, tmp_path, cores):
+    """``pmirl demo`` starts JAX on one thread before the demo runs where its lanes keep
+    every core busy (``demo.LANES`` cores or fewer); on more cores XLA keeps its threads."""
     from typer.testing import CliRunner
 
     from pmirl import _affinity
     from pmirl.cli import app
     from pmirl.experiments import demo
+    from pmirl.fitting import pool
 
+    monkeypatch.setattr(pool, "usable_cores", lambda: cores)
     calls = []
     monkeypatch.setattr(_affinity, "start_jax_on_one_thread", lambda: calls.append("one"))
 
@@ -68,4 +71,4 @@ def test_the_demo_command_starts_jax_on_one_thread_first(monkeypatch, tmp_path):
     monkeypatch.setattr(demo, "run", stop)
     result = CliRunner().invoke(app, ["demo", "--quick", "--out", str(tmp_path / "out")])
     assert result.exit_code != 0 and "stopped here" in result.output
-    assert calls == ["one", "run"]
+    assert calls == (["one", "run"] if cores <= demo.LANES else ["run"])

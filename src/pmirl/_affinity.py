@@ -11,7 +11,8 @@ numbers on every machine.
 on the given cores again: the pools keep their one thread, and the system runs the threads
 wherever a core is free (bound to one core, a process shares that core with the others' work
 while another core may sit idle). :func:`start_jax_on_one_thread` does both in a running
-process whose JAX has not computed yet (``pmirl demo``); a started process binds itself
+process whose JAX has not computed yet (``pmirl demo`` on no more cores than its lanes,
+:data:`pmirl.experiments.demo.LANES`); a started process binds itself
 before it imports anything (:mod:`pmirl._spawn`, ``one_thread``).
 """
 

@@ -216,9 +216,10 @@ def demo(
     check_output(out, "dir", run.force)
     from pmirl._affinity import start_jax_on_one_thread
     from pmirl.experiments import demo as demo_module
+    from pmirl.fitting.pool import usable_cores
 
-    # the demo's parallelism is its lanes: XLA's own threads would only wait for each other
-    start_jax_on_one_thread()
+    if usable_cores() <= demo_module.LANES:  # the lanes keep the cores busy: XLA's own
+        start_jax_on_one_thread()  # threads would only wait for each other
 
     config = demo_module.Config(
         data=data, quick=quick, seed=run.seed, drop_first=cutoffs[0], drop_last=cutoffs[1]

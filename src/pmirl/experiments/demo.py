@@ -617,6 +617,14 @@ class _Lanes:
         return first[0], figures, third[0], {**first[2], **second[1], **third[1]}
 
 
+LANES = 3
+"""The demo's lanes of work at a time (:class:`_Lanes`: two threads and the hierarchical fit's
+process). On a machine with no more cores than that, ``pmirl demo`` starts its XLA on one
+thread (:func:`pmirl._affinity.start_jax_on_one_thread`): the lanes keep the cores busy, and
+XLA's own threads only waited for each other (the 22-subject demo: 94 to 102 CPU seconds
+against 118 to 125 on 2 cores, docs/speed.md). On more cores XLA keeps its threads, which the
+lanes leave free."""
+
 HIERARCHICAL_MODULES = ("pmirl.population.demo_fit", "pmirl.population.study", "numpyro", "arviz")
 """What the hierarchical fit's process imports while the demo reads its data."""
 
