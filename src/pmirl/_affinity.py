@@ -13,7 +13,8 @@ wherever a core is free (bound to one core, a process shares that core with the 
 while another core may sit idle). :func:`start_jax_on_one_thread` does both in a running
 process whose JAX has not computed yet (``pmirl demo`` on no more cores than its lanes,
 :data:`pmirl.experiments.demo.LANES`); a started process binds itself
-before it imports anything (:mod:`pmirl._spawn`, ``one_thread``).
+before it imports anything (:mod:`pmirl._spawn`, ``one_thread``): it loads this file on its
+own, so the module imports nothing at its top but ``os``.
 """
 
 from __future__ import annotations

@@ -180,25 +180,26 @@ def report_progress(n: int = 1) -> None:
 
 
 _BOOT = (
-    "import os, sys, importlib\n"
-    "cores = os.sched_getaffinity(0) if hasattr(os, 'sched_getaffinity') else None\n"
-    "if sys.argv[3] and cores:\n"
-    "    try:\n"
-    "        os.sched_setaffinity(0, {max(cores)})\n"
-    "    except OSError:\n"
-    "        cores = None\n"
+    "import os, sys, importlib, importlib.util\n"
+    "cores = None\n"
+    "if sys.argv[3]:\n"
+    "    where = os.path.join(sys.argv[1], 'pmirl', '_affinity.py')\n"
+    "    spec = importlib.util.spec_from_file_location('_pmirl_affinity', where)\n"
+    "    affinity = importlib.util.module_from_spec(spec)\n"
+    "    spec.loader.exec_module(affinity)\n"
+    "    cores = affinity.bind_to_one_core()\n"
     "if sys.argv[1] not in sys.path:\n"
     "    sys.path.insert(0, sys.argv[1])\n"
     "from pmirl._spawn import _serve\n"
     "for name in filter(None, sys.argv[2].split(',')):\n"
     "    importlib.import_module(name)\n"
-    "if sys.argv[3] and cores:\n"
-    "    from pmirl._affinity import unbind\n"
-    "    unbind(cores)\n"
+    "if cores:\n"
+    "    affinity.unbind(cores)\n"
     "_serve()\n"
 )
 """The child's program. Where ``argv[3]`` is not empty (``one_thread``), it is first bound to
-the last core it may use (importing pmirl imports NumPy and JAX, whose thread pools count the
+one core by :func:`pmirl._affinity.bind_to_one_core`, loaded from its file (importing it as
+``pmirl._affinity`` would import pmirl, and with it NumPy and JAX, whose thread pools count the
 cores they may use), and unbound after its imports (:func:`pmirl._affinity.unbind`; a system
 that cannot bind it leaves it as it is). Then this ``pmirl``'s folder (``argv[1]``) on its
 path where it is not already (a source tree the caller put on ``sys.path``, say; an installed

@@ -230,16 +230,15 @@ def roundtrip_check(table: list, vr: list) -> dict:
     }
 
 
+def _truth_path(path: Path) -> Path | None:
+    """The ``truth.json`` of a simulated study given as ``--data`` (in it or beside it)."""
+    candidates = (path / "truth.json", path.parent / "truth.json")
+    return next((p for p in candidates if path.is_dir() and p.is_file()), None)
+
+
 def _given_data(path: Path) -> tuple[Path, dict | None]:
     """The folder to read for ``--data`` and its truth, when it is a simulated study."""
-    truth_path = next(
-        (
-            p
-            for p in (path / "truth.json", path.parent / "truth.json")
-            if path.is_dir() and p.is_file()
-        ),
-        None,
-    )
+    truth_path = _truth_path(path)
     truth = json.loads(truth_path.read_text()) if truth_path else None
     if (
         path.is_dir()
@@ -634,8 +633,8 @@ def _hierarchical_process(config: Config, settings: dict):
     imports, ~3 s, overlap the reading of the data) when
     :func:`pmirl.population.demo_fit.skip_reason` will not skip the fit. A context: the
     process, or None (``nullcontext``); leaving it ends a process never given the fit."""
-    truth = {} if config.data is None else _given_data(config.data)[1]
-    if skip_reason(truth, settings["quick"]) is not None:
+    known = config.data is None or _truth_path(config.data) is not None  # not read twice
+    if skip_reason({} if known else None, settings["quick"]) is not None:
         return contextlib.nullcontext()
     return Prestarted(HIERARCHICAL_MODULES, one_thread=True)
 
